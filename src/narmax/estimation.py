@@ -1,0 +1,343 @@
+"""Least squares by pivoted QR, extended least squares (ELS), and parameter statistics.
+
+Least squares never forms the normal equations: Ψ = QRPᵀ (column-pivoted Householder QR,
+LAPACK ``geqp3``), θ = P R⁻¹ Qᵀ z.  The parameter covariance of Eqs. (9)-(10) is
+P̂ = σ̂² (ΨᵀΨ)⁻¹ = σ̂² P R⁻¹ R⁻ᵀ Pᵀ with σ̂² = RSS / (N − p).
+
+Extended least squares (Sec. III, Eqs. 5-6) alternates
+``prediction errors → noise regressors → refit`` until the prediction errors stop changing:
+the relative change ‖ε_k − ε_{k−1}‖ / ‖ε_k‖ < ``tol``.  The result records the number of
+iterations and whether the test held before ``max_iter``.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+from scipy import stats
+
+from .errors import ELSDivergenceError, ParameterError, RankDeficientError
+from .regressors import Design
+
+__all__ = [
+    "LSFit",
+    "ParameterStats",
+    "ELSResult",
+    "lstsq_qr",
+    "parameter_stats",
+    "extended_least_squares",
+    "check_alpha",
+    "ConvergenceWarning",
+]
+
+
+class ConvergenceWarning(UserWarning):
+    """ELS stopped at its iteration limit before the convergence test held."""
+
+
+def check_alpha(alpha: float, name: str = "alpha") -> float:
+    """Validate a significance level in the open interval (0, 1)."""
+    try:
+        a = float(alpha)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be a float in the range (0, 1); got {alpha!r}") from None
+    if not 0.0 < a < 1.0:
+        raise ParameterError(f"{name} must be a float in the range (0, 1); got {alpha!r}")
+    return a
+
+
+@dataclass
+class LSFit:
+    """A least-squares fit through a pivoted QR factorisation.
+
+    Attributes
+    ----------
+    theta : ndarray, shape (p,)
+    residuals : ndarray, shape (N,)
+    rss : float
+        Residual sum of squares.
+    dof : int
+        Residual degrees of freedom N − p.
+    sigma2 : float
+        σ̂² = RSS / (N − p) (Eq. 10).
+    q : ndarray, shape (N, p)
+        Orthonormal factor (columns in pivoted order).
+    r : ndarray, shape (p, p)
+        Upper-triangular factor.
+    perm : ndarray, shape (p,)
+        Column pivoting: ``Psi[:, perm] = q @ r``.
+    """
+
+    theta: np.ndarray
+    residuals: np.ndarray
+    rss: float
+    dof: int
+    sigma2: float
+    q: np.ndarray
+    r: np.ndarray
+    perm: np.ndarray
+
+    @property
+    def n_params(self) -> int:
+        return int(self.theta.shape[0])
+
+    def unscaled_covariance(self) -> np.ndarray:
+        """(ΨᵀΨ)⁻¹ from the triangular factor."""
+        p = self.n_params
+        rinv = scipy.linalg.solve_triangular(self.r, np.eye(p), check_finite=False)
+        cov_perm = rinv @ rinv.T
+        cov = np.empty((p, p))
+        cov[np.ix_(self.perm, self.perm)] = cov_perm
+        return cov
+
+    def covariance(self) -> np.ndarray:
+        """P̂ = σ̂² (ΨᵀΨ)⁻¹ (Eqs. 9-10)."""
+        return self.sigma2 * self.unscaled_covariance()
+
+    def solve_many(self, rhs: np.ndarray) -> np.ndarray:
+        """Least-squares solutions for many right-hand sides at once: (p, B) for rhs of shape (N, B)."""
+        coef_perm = scipy.linalg.solve_triangular(self.r, self.q.T @ rhs, check_finite=False)
+        out = np.empty_like(coef_perm)
+        out[self.perm] = coef_perm
+        return out
+
+
+def lstsq_qr(psi: np.ndarray, y: np.ndarray, names: Sequence[str] | None = None, rtol: float | None = None) -> LSFit:
+    """Least squares ``min ‖y − Ψθ‖`` by column-pivoted QR, refusing rank-deficient Ψ.
+
+    Parameters
+    ----------
+    psi : ndarray, shape (N, p)
+        Regressor matrix.
+    y : ndarray, shape (N,)
+        Target.
+    names : sequence of str, optional
+        Column names, used to name linearly dependent terms in the error message.
+    rtol : float, optional
+        Relative rank tolerance on |R_kk| / |R_00| (default ``max(N, p) * eps``).
+
+    Returns
+    -------
+    LSFit
+
+    Raises
+    ------
+    RankDeficientError
+        If Ψ is numerically rank deficient; the message names the dependent terms.
+    """
+    n, p = psi.shape
+    if n <= p:
+        raise RankDeficientError(f"least squares needs more rows than columns ({n} rows for {p} terms)")
+    if p == 0:
+        res = np.asarray(y, dtype=float).copy()
+        rss = float(res @ res)
+        return LSFit(np.zeros(0), res, rss, n, rss / n, np.zeros((n, 0)), np.zeros((0, 0)), np.zeros(0, int))
+    q, r, perm = scipy.linalg.qr(psi, mode="economic", pivoting=True, check_finite=False)
+    diag = np.abs(np.diag(r))
+    tol = (max(n, p) * np.finfo(float).eps if rtol is None else rtol) * max(diag[0], np.finfo(float).tiny)
+    rank = int(np.sum(diag > tol))
+    if rank < p or not np.isfinite(diag).all():
+        _raise_rank_deficient(r, perm, rank, names)
+    qty = q.T @ y
+    coef_perm = scipy.linalg.solve_triangular(r, qty, check_finite=False)
+    theta = np.empty(p)
+    theta[perm] = coef_perm
+    residuals = y - psi @ theta
+    rss = float(residuals @ residuals)
+    dof = n - p
+    return LSFit(theta, residuals, rss, dof, rss / dof, q, r, perm)
+
+
+def _raise_rank_deficient(r, perm, rank, names) -> None:
+    p = r.shape[0]
+    label = (lambda j: repr(names[j])) if names is not None else (lambda j: f"column {j}")
+    dependent = perm[rank:]
+    first = int(dependent[0])
+    if rank > 0:
+        # coefficients expressing the first dependent column through the independent ones
+        x = scipy.linalg.solve_triangular(r[:rank, :rank], r[:rank, rank], check_finite=False)
+        scale = np.max(np.abs(x)) if x.size else 0.0
+        partners = [int(perm[i]) for i in np.flatnonzero(np.abs(x) > 1e-6 * max(scale, 1e-300))]
+    else:
+        partners = []
+    dep_names = [label(int(j)).strip("'") for j in dependent]
+    if partners:
+        msg = (
+            f"regressor matrix is rank deficient ({rank} of {p} independent columns): {label(first)} is a "
+            f"linear combination of {', '.join(label(j) for j in partners)}"
+        )
+    else:
+        msg = f"regressor matrix is rank deficient ({rank} of {p} independent columns): {label(first)} is zero"
+    if len(dependent) > 1:
+        msg += f" (dependent columns: {', '.join(label(int(j)) for j in dependent)})"
+    names_out = [names[j] for j in [first, *partners]] if names is not None else dep_names
+    raise RankDeficientError(msg, names_out)
+
+
+@dataclass
+class ParameterStats:
+    """Per-parameter statistics of a least-squares fit (Eqs. 9-12).
+
+    Attributes
+    ----------
+    std_errors, t_values, p_values, ci_low, ci_high : ndarray
+        Standard errors √P̂_ii, t = θ/se, two-sided p values with N − p degrees of freedom, and
+        the (1 − α) interval θ ± t(1 − α/2, N − p)·se.  (The printed Eq. 12 multiplies by P̂_ii;
+        the interval needs its square root.)
+    alpha : float
+    dof : int
+    """
+
+    std_errors: np.ndarray
+    t_values: np.ndarray
+    p_values: np.ndarray
+    ci_low: np.ndarray
+    ci_high: np.ndarray
+    alpha: float
+    dof: int
+
+
+def parameter_stats(theta: np.ndarray, cov: np.ndarray, dof: int, alpha: float = 0.05) -> ParameterStats:
+    """t statistics, p values and (1 − α) confidence intervals from θ and its covariance."""
+    alpha = check_alpha(alpha)
+    se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(se > 0, theta / se, np.inf * np.sign(theta))
+    p = 2.0 * stats.t.sf(np.abs(t), dof)
+    q = stats.t.ppf(1.0 - alpha / 2.0, dof)
+    return ParameterStats(se, t, p, theta - q * se, theta + q * se, alpha, int(dof))
+
+
+@dataclass
+class ELSResult:
+    """Result of extended least squares on a subset of a :class:`~narmax.regressors.Design`.
+
+    Attributes
+    ----------
+    columns : ndarray of int
+        Columns of the design that were estimated.
+    theta : ndarray
+    residuals : ndarray, shape (n_rows,)
+        Final prediction errors ε (Eq. 5).
+    fit : LSFit
+        The last least-squares fit (its Ψ includes noise regressors built from the previous ε).
+    psi : ndarray
+        The regressor matrix of the last fit.
+    iterations : int
+        Number of least-squares refits with noise regressors (0 when there are no noise terms).
+    converged : bool
+    changes : list of float
+        Relative residual change per iteration.
+    """
+
+    columns: np.ndarray
+    theta: np.ndarray
+    residuals: np.ndarray
+    fit: LSFit
+    psi: np.ndarray
+    iterations: int
+    converged: bool
+    changes: list[float] = field(default_factory=list)
+
+    def covariance(self) -> np.ndarray:
+        """P̂ = σ̂²(ΨᵀΨ)⁻¹ with σ̂² from the final prediction errors (Eq. 10)."""
+        return self.sigma2 * self.fit.unscaled_covariance()
+
+    @property
+    def rss(self) -> float:
+        return float(self.residuals @ self.residuals)
+
+    @property
+    def dof(self) -> int:
+        return int(self.residuals.shape[0] - self.columns.shape[0])
+
+    @property
+    def sigma2(self) -> float:
+        return self.rss / self.dof
+
+
+def extended_least_squares(
+    design: Design,
+    columns: Sequence[int] | np.ndarray | None = None,
+    *,
+    max_iter: int = 50,
+    tol: float = 1e-6,
+    initial_errors: np.ndarray | None = None,
+    warn: bool = True,
+) -> ELSResult:
+    """Extended least squares (Sec. III): iterate prediction errors → noise regressors → refit.
+
+    Parameters
+    ----------
+    design : Design
+        Regressor builder holding the candidate terms and data.
+    columns : sequence of int, optional
+        Which candidate columns to estimate (default all).
+    max_iter : int, default 50
+        Maximum number of refits with noise regressors.
+    tol : float, default 1e-6
+        Convergence test: ‖ε_k − ε_{k−1}‖ / ‖ε_k‖ < tol.
+    initial_errors : ndarray, optional
+        Starting prediction errors (e.g. those of a previous elimination step).  By default the
+        residuals of least squares on the process (non-noise) terms alone.
+    warn : bool, default True
+        Emit a :class:`ConvergenceWarning` when ``max_iter`` is reached without convergence.
+
+    Returns
+    -------
+    ELSResult
+
+    Raises
+    ------
+    RankDeficientError
+        If the regressor matrix is rank deficient.
+    ELSDivergenceError
+        If the prediction errors become non-finite or grow beyond 10⁶ times the output energy.
+    """
+    cols = np.arange(design.p) if columns is None else np.asarray(columns, dtype=int)
+    names = [design.term_names[c] for c in cols]
+    y = design.target
+    noise = design.noise_mask[cols]
+    if max_iter < 1:
+        raise ParameterError(f"max_iter must be >= 1, got {max_iter}")
+    if not noise.any():
+        psi = design.matrix(None, cols)
+        fit = lstsq_qr(psi, y, names)
+        return ELSResult(cols, fit.theta, fit.residuals, fit, psi, 0, True, [])
+    if initial_errors is None:
+        proc = cols[~noise]
+        eps = lstsq_qr(design.matrix(None, proc), y, [design.term_names[c] for c in proc]).residuals
+    else:
+        eps = np.asarray(initial_errors, dtype=float)
+    limit = 1e6 * max(float(y @ y), np.finfo(float).tiny)
+    changes: list[float] = []
+    converged = False
+    for it in range(1, max_iter + 1):
+        psi = design.matrix(eps, cols)
+        fit = lstsq_qr(psi, y, names)
+        new_eps = fit.residuals
+        energy = float(new_eps @ new_eps)
+        if not np.isfinite(energy) or energy > limit:
+            raise ELSDivergenceError(
+                f"extended least squares diverged at iteration {it}: residual energy {energy:.3g} "
+                f"exceeds 1e6 times the output energy"
+            )
+        diff = new_eps - eps
+        change = float(np.sqrt(diff @ diff / max(energy, np.finfo(float).tiny)))
+        changes.append(change)
+        eps = new_eps
+        if change < tol:
+            converged = True
+            break
+    if not converged and warn:
+        warnings.warn(
+            f"extended least squares did not converge in {max_iter} iterations "
+            f"(last relative residual change {changes[-1]:.2e} >= tol {tol:g})",
+            ConvergenceWarning,
+            stacklevel=2,
+        )
+    return ELSResult(cols, fit.theta, eps, fit, psi, it, converged, changes)

@@ -1,0 +1,304 @@
+"""A scikit-learn-style estimator: candidate set + structure detection + ELS in one object."""
+
+from __future__ import annotations
+
+import inspect
+import time
+from typing import Any
+
+import numpy as np
+
+from .candidates import CandidateSet, parse_spec
+from .data import Record, as_records
+from .errors import DataError, ParameterError
+from .estimation import check_alpha
+from .metrics import vaf
+from .model import NarmaxModel
+from .regressors import Design
+from .selection import SelectionResult, method_names, select_structure
+from .terms import Term
+
+__all__ = ["NarmaxRegressor", "fit_result_dict"]
+
+
+class NarmaxRegressor:
+    """NARMAX identification with structure detection, in the manner of a scikit-learn estimator.
+
+    Parameters
+    ----------
+    candidates : str or sequence of str/Term, default "additive:nu=4,nz=4,ne=4,basis=tanh"
+        Candidate-set spec (contract §2) or an explicit term list.
+    method : str, default "bootstrap"
+        Structure-detection method: ``bootstrap``, ``ttest``, ``stepwise``, ``frols``,
+        ``frols+bootstrap`` or ``none`` (estimate the whole candidate set).
+    alpha : float, default 0.05
+        Significance level γ of the tests and intervals.
+    n_bootstrap : int, default 100
+        Bootstrap replicates B.
+    seed : int, default 0
+        Seed of every random draw.
+    forced : sequence of str, default ()
+        Terms that structure detection must keep.
+    max_iter : int, default 50
+        ELS iteration limit.
+    tol : float, default 1e-6
+        ELS convergence tolerance on the relative change of the prediction errors.
+    method_options : dict, optional
+        Extra options passed to the method.
+
+    Attributes
+    ----------
+    model_ : NarmaxModel
+        The identified model.
+    selection_ : SelectionResult
+        Details of the structure detection (history, intervals, ELS iterations).
+    candidates_ : CandidateSet
+    n_samples_ : int
+    elapsed_s_ : float
+
+    Examples
+    --------
+    >>> est = NarmaxRegressor(candidates="poly:nu=2,nz=2,ne=0,degree=2,umin=1", method="ttest")
+    >>> est.fit(u, z).model_.equation()  # doctest: +SKIP
+    """
+
+    def __init__(
+        self,
+        *,
+        candidates: str | list = "additive:nu=4,nz=4,ne=4,basis=tanh",
+        method: str = "bootstrap",
+        alpha: float = 0.05,
+        n_bootstrap: int = 100,
+        seed: int = 0,
+        forced: tuple = (),
+        max_iter: int = 50,
+        tol: float = 1e-6,
+        method_options: dict | None = None,
+    ) -> None:
+        self.candidates = candidates
+        self.method = method
+        self.alpha = alpha
+        self.n_bootstrap = n_bootstrap
+        self.seed = seed
+        self.forced = forced
+        self.max_iter = max_iter
+        self.tol = tol
+        self.method_options = method_options
+
+    # ------------------------------------------------------------------ sklearn protocol
+    @classmethod
+    def _param_names(cls) -> list[str]:
+        sig = inspect.signature(cls.__init__)
+        return [p for p in sig.parameters if p != "self"]
+
+    def get_params(self, deep: bool = True) -> dict[str, Any]:
+        """Parameters of this estimator (scikit-learn protocol)."""
+        return {name: getattr(self, name) for name in self._param_names()}
+
+    def set_params(self, **params: Any) -> NarmaxRegressor:
+        """Set parameters (scikit-learn protocol); returns self."""
+        valid = self._param_names()
+        for key, value in params.items():
+            if key not in valid:
+                raise ParameterError(f"invalid parameter {key!r} for NarmaxRegressor (valid: {', '.join(valid)})")
+            setattr(self, key, value)
+        return self
+
+    def __repr__(self) -> str:
+        args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
+        return f"NarmaxRegressor({args})"
+
+    # ------------------------------------------------------------------ validation
+    def _validate(self, n_inputs: int) -> CandidateSet:
+        check_alpha(self.alpha, "The 'alpha' parameter of NarmaxRegressor")
+        if not isinstance(self.n_bootstrap, int | np.integer) or self.n_bootstrap < 1:
+            raise ParameterError(
+                f"The 'n_bootstrap' parameter of NarmaxRegressor must be a positive int; got {self.n_bootstrap!r}"
+            )
+        if self.method not in method_names():
+            raise ParameterError(
+                f"The 'method' parameter of NarmaxRegressor must be one of {', '.join(method_names())}; "
+                f"got {self.method!r}"
+            )
+        if not isinstance(self.max_iter, int | np.integer) or self.max_iter < 1:
+            raise ParameterError(
+                f"The 'max_iter' parameter of NarmaxRegressor must be an int >= 1; got {self.max_iter!r}"
+            )
+        if not (isinstance(self.tol, float | int) and self.tol > 0):
+            raise ParameterError(f"The 'tol' parameter of NarmaxRegressor must be a positive float; got {self.tol!r}")
+        if isinstance(self.candidates, CandidateSet):
+            return self.candidates
+        if isinstance(self.candidates, str):
+            return parse_spec(self.candidates, n_inputs)
+        terms = [t if isinstance(t, Term) else Term.parse(t) for t in self.candidates]
+        return parse_spec("terms:" + ";".join(str(t) for t in terms), n_inputs)
+
+    @staticmethod
+    def _records(X, y) -> list[Record]:
+        if y is None:
+            return as_records(X)
+        u = np.asarray(X, dtype=float)
+        z = np.asarray(y, dtype=float)
+        if u.ndim == 1:
+            u = u[:, None]
+        if u.shape[0] != z.shape[0]:
+            raise DataError(f"inputs and output have different lengths ({u.shape[0]} vs {z.shape[0]} samples)")
+        return [Record(u, z)]
+
+    # ------------------------------------------------------------------ fit / predict
+    def fit(self, X, y=None) -> NarmaxRegressor:
+        """Identify the model from data.
+
+        Parameters
+        ----------
+        X : array (N,) or (N, m), Record, or list of Record
+            Inputs (or whole records, then ``y`` is None).
+        y : array (N,), optional
+            Measured output.
+
+        Returns
+        -------
+        self
+        """
+        t0 = time.perf_counter()
+        records = self._records(X, y)
+        cset = self._validate(records[0].n_inputs)
+        for r in records:
+            for j in range(r.n_inputs):
+                col = r.u[:, j]
+                if np.ptp(col) == 0:
+                    raise DataError(f"input column {r.input_columns[j]!r} is constant; it cannot excite the system")
+        design = Design(cset.terms, records)
+        forced_idx = []
+        for f in self.forced:
+            t = f if isinstance(f, Term) else Term.parse(f)
+            if t not in cset.terms:
+                raise ParameterError(f"forced term {str(t)!r} is not a candidate")
+            forced_idx.append(cset.terms.index(t))
+        options = dict(self.method_options or {})
+        options.setdefault("max_iter", self.max_iter)
+        options.setdefault("tol", self.tol)
+        sel = select_structure(
+            design,
+            self.method,
+            alpha=self.alpha,
+            n_bootstrap=self.n_bootstrap,
+            seed=self.seed,
+            forced=forced_idx,
+            **options,
+        )
+        self.candidates_ = cset
+        self.selection_ = sel
+        self.design_ = design
+        self.n_samples_ = int(sum(r.n_samples for r in records))
+        self.model_ = self._build_model(design, sel, records)
+        self.elapsed_s_ = time.perf_counter() - t0
+        return self
+
+    def _build_model(self, design: Design, sel: SelectionResult, records: list[Record]) -> NarmaxModel:
+        terms = [design.terms[i] for i in sel.selected]
+        info = {
+            "method": sel.method,
+            "n_samples": int(sum(r.n_samples for r in records)),
+            "els_iterations": int(sel.els.iterations),
+            "els_converged": bool(sel.els.converged),
+        }
+        return NarmaxModel(
+            terms=terms,
+            coefficients=sel.els.theta,
+            std_errors=sel.std_errors,
+            ci_low=sel.ci_low,
+            ci_high=sel.ci_high,
+            sigma2=sel.els.sigma2,
+            dof=sel.els.dof,
+            n_inputs=records[0].n_inputs,
+            input_columns=records[0].input_columns,
+            output_column=records[0].output_column,
+            alpha=float(self.alpha),
+            info=info,
+        )
+
+    def _check_fitted(self) -> NarmaxModel:
+        if not hasattr(self, "model_"):
+            raise ParameterError("this NarmaxRegressor is not fitted yet; call fit first")
+        return self.model_
+
+    def predict(self, X, y=None, *, mode: str = "free_run") -> np.ndarray:
+        """Predicted output: free-run simulation (default) or one-step-ahead (needs measured ``y``).
+
+        Parameters
+        ----------
+        X : array or Record(s)
+            Inputs.
+        y : array, optional
+            Measured output: initial conditions for the free run, and required for ``one_step``.
+        mode : {"free_run", "one_step"}
+            Which prediction to return.
+        """
+        model = self._check_fitted()
+        if mode not in ("free_run", "one_step"):
+            raise ParameterError(f"mode must be 'free_run' or 'one_step'; got {mode!r}")
+        if y is None and not isinstance(X, Record | list):
+            if mode == "one_step":
+                raise ParameterError("one-step prediction needs the measured output y")
+            u = np.asarray(X, dtype=float)
+            y = np.zeros(u.shape[0])
+        records = self._records(X, y)
+        return model.simulate(records) if mode == "free_run" else model.predict(records)
+
+    def score(self, X, y=None) -> float:
+        """Free-run variance accounted for, as a fraction (1 = perfect)."""
+        records = self._records(X, y)
+        sim = self._check_fitted().simulate(records)
+        return vaf(np.concatenate([r.z for r in records]), sim) / 100.0
+
+
+def fit_result_dict(
+    est: NarmaxRegressor,
+    records: list[Record],
+    validation: list[Record] | None = None,
+    *,
+    elapsed_s: float | None = None,
+) -> dict[str, Any]:
+    """The ``narmax fit`` JSON (contract §4) of a fitted estimator."""
+    model = est._check_fitted()
+    sel = est.selection_
+    out: dict[str, Any] = {
+        "method": sel.method,
+        "alpha": float(est.alpha),
+        "n_bootstrap": int(est.n_bootstrap),
+        "seed": est.seed,
+        "inputs": list(model.input_columns),
+        "output": model.output_column,
+        "n_samples": est.n_samples_,
+        "n_records": len(records),
+        "candidates_spec": est.candidates_.spec,
+        "candidates": est.candidates_.texts,
+        "terms": model.term_names,
+        "coefficients": [float(c) for c in model.coefficients],
+        "std_errors": [float(c) for c in model.std_errors],
+        "ci_low": [float(c) for c in model.ci_low],
+        "ci_high": [float(c) for c in model.ci_high],
+        "sigma2": float(model.sigma2),
+        "dof": int(model.dof),
+        "n_inputs": model.n_inputs,
+        "els": {"iterations": int(sel.els.iterations), "converged": bool(sel.els.converged)},
+        "equation": model.equation(),
+        "fit": model.fit_metrics(records),
+        "history": sel.history,
+        "selection_info": {k: v for k, v in sel.info.items() if _jsonable(v)},
+        "elapsed_s": float(est.elapsed_s_ if elapsed_s is None else elapsed_s),
+    }
+    if validation is not None:
+        out["validation_fit"] = model.fit_metrics(validation)
+    return out
+
+
+def _jsonable(v: Any) -> bool:
+    import json
+
+    try:
+        json.dumps(v)
+    except (TypeError, ValueError):
+        return False
+    return True

@@ -1,0 +1,128 @@
+"""Percent-fit metrics and residual validity tests.
+
+``vaf``       = 100·(1 − var(z − ẑ)/var(z)), variance accounted for (the paper's percent fit).
+``nrmse_fit`` = 100·(1 − ‖z − ẑ‖/‖z − mean(z)‖), MATLAB ``compare``'s fit.
+
+Both ignore samples where the prediction is NaN (the warm-up before the largest lag).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import stats
+
+__all__ = ["vaf", "nrmse_fit", "fit_report", "CorrelationTest", "correlation_tests", "cross_correlation"]
+
+
+def _valid(z: np.ndarray, zhat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    z = np.asarray(z, dtype=float)
+    zhat = np.asarray(zhat, dtype=float)
+    if z.shape != zhat.shape:
+        raise ValueError(f"measured and predicted outputs differ in shape: {z.shape} vs {zhat.shape}")
+    ok = ~np.isnan(zhat)
+    return z[ok], zhat[ok]
+
+
+def vaf(z: np.ndarray, zhat: np.ndarray) -> float:
+    """Variance accounted for, in percent: 100·(1 − var(z − ẑ)/var(z)).  −inf for a diverged prediction."""
+    z, zhat = _valid(z, zhat)
+    if not np.all(np.isfinite(zhat)):
+        return float("-inf")
+    return float(100.0 * (1.0 - np.var(z - zhat) / np.var(z)))
+
+
+def nrmse_fit(z: np.ndarray, zhat: np.ndarray) -> float:
+    """NRMSE fit in percent (MATLAB ``compare``): 100·(1 − ‖z − ẑ‖/‖z − mean(z)‖)."""
+    z, zhat = _valid(z, zhat)
+    if not np.all(np.isfinite(zhat)):
+        return float("-inf")
+    return float(100.0 * (1.0 - np.linalg.norm(z - zhat) / np.linalg.norm(z - z.mean())))
+
+
+def fit_report(z: np.ndarray, one_step: np.ndarray, free_run: np.ndarray) -> dict[str, float]:
+    """The labelled percent-fit figures of contract §4."""
+    return {
+        "one_step_vaf": vaf(z, one_step),
+        "free_run_vaf": vaf(z, free_run),
+        "one_step_nrmse_fit": nrmse_fit(z, one_step),
+        "free_run_nrmse_fit": nrmse_fit(z, free_run),
+    }
+
+
+def cross_correlation(a: np.ndarray, b: np.ndarray, max_lag: int) -> tuple[np.ndarray, np.ndarray]:
+    """Normalised cross-correlation φ_ab(τ) for τ = −max_lag…max_lag (a, b mean-removed inside).
+
+    Returns
+    -------
+    lags, phi : ndarray
+    """
+    a = np.asarray(a, float) - np.mean(a)
+    b = np.asarray(b, float) - np.mean(b)
+    n = a.size
+    denom = np.sqrt((a @ a) * (b @ b))
+    lags = np.arange(-max_lag, max_lag + 1)
+    phi = np.empty(lags.size)
+    for i, k in enumerate(lags):
+        phi[i] = (a[max(0, -k) : n - max(0, k)] @ b[max(0, k) : n - max(0, -k)]) / denom if denom > 0 else 0.0
+    return lags, phi
+
+
+@dataclass
+class CorrelationTest:
+    """One residual correlation test: φ(τ) with its 95 % band ±1.96/√N."""
+
+    name: str
+    lags: np.ndarray
+    values: np.ndarray
+    band: float
+    ignore_zero_lag: bool = False
+
+    @property
+    def fraction_outside(self) -> float:
+        """Fraction of lags whose correlation lies outside the band (≈ 5 % for a valid model)."""
+        mask = np.ones(self.lags.size, bool)
+        if self.ignore_zero_lag:
+            mask &= self.lags != 0
+        return float(np.mean(np.abs(self.values[mask]) > self.band))
+
+    @property
+    def passed(self) -> bool:
+        """Heuristic pass: at most 10 % of the lags outside the band."""
+        return self.fraction_outside <= 0.10
+
+
+def correlation_tests(
+    residuals: np.ndarray, u: np.ndarray, max_lag: int = 20, confidence: float = 0.95
+) -> list[CorrelationTest]:
+    """Billings' model validity tests on prediction errors ε and input u.
+
+    φ_εε(τ) = δ(τ), φ_uε(τ) = 0, φ_u²'ε(τ) = 0, φ_u²'ε²(τ) = 0 and φ_ε(εu)(τ) = 0 (τ ≥ 0) for a
+    valid model, where u²' = u² − mean(u²).  The band is ±z(1 − (1 − confidence)/2)/√N.
+    """
+    eps = np.asarray(residuals, float)
+    ok = np.isfinite(eps)
+    eps = eps[ok]
+    u = np.asarray(u, float)
+    u = (u if u.ndim == 1 else u[:, 0])[ok]
+    n = eps.size
+    band = float(stats.norm.ppf(0.5 + confidence / 2) / np.sqrt(n))
+    u2 = u**2 - np.mean(u**2)
+    e0 = eps - eps.mean()
+    tests = []
+    lags, v = cross_correlation(eps, eps, max_lag)
+    tests.append(CorrelationTest("phi_ee", lags, v, band, ignore_zero_lag=True))
+    lags, v = cross_correlation(u, eps, max_lag)
+    tests.append(CorrelationTest("phi_ue", lags, v, band))
+    lags, v = cross_correlation(u2, eps, max_lag)
+    tests.append(CorrelationTest("phi_u2e", lags, v, band))
+    lags, v = cross_correlation(u2, eps**2 - np.mean(eps**2), max_lag)
+    tests.append(CorrelationTest("phi_u2e2", lags, v, band))
+    # φ_ε(εu)(τ) = E[ε(n) ε(n−1−τ) u(n−1−τ)], τ ≥ 0
+    eu = np.zeros(n)
+    eu[1:] = (e0 * u)[:-1]
+    lags, v = cross_correlation(eu, eps, max_lag)
+    keep = lags >= 0
+    tests.append(CorrelationTest("phi_e_eu", lags[keep], v[keep], band))
+    return tests

@@ -1,0 +1,354 @@
+"""The fitted NARMAX model: terms, coefficients, statistics, prediction, reports and JSON."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from .data import Record, as_records, input_names_for
+from .errors import DataError, NarmaxError
+from .estimation import ParameterStats, parameter_stats
+from .metrics import correlation_tests, fit_report
+from .recursion import free_run_record, one_step_record
+from .terms import Term, parse_terms
+
+__all__ = ["NarmaxModel", "Prediction"]
+
+FORMAT_VERSION = 1
+
+
+@dataclass
+class Prediction:
+    """Predicted outputs of one record (NaN during the warm-up before the model's largest lag)."""
+
+    measured: np.ndarray
+    one_step: np.ndarray
+    free_run: np.ndarray
+    errors: np.ndarray
+    start: int
+
+    def fit(self) -> dict[str, float]:
+        """The labelled percent-fit figures (contract §4)."""
+        return fit_report(self.measured, self.one_step, self.free_run)
+
+
+@dataclass
+class NarmaxModel:
+    """A NARMAX model with its coefficient statistics.
+
+    Parameters
+    ----------
+    terms : list of Term
+        Model terms (the noise terms ``e(n-k)`` included).
+    coefficients : ndarray
+        θ, one per term.
+    std_errors, ci_low, ci_high : ndarray, optional
+        Standard errors and (1 − alpha) intervals (t-based, or bootstrap percentile intervals when
+        the model came from bootstrap detection).
+    sigma2 : float
+        Prediction-error variance σ̂² (Eq. 10).
+    dof : int
+        Residual degrees of freedom.
+    n_inputs : int
+        Number of input channels.
+    input_columns, output_column : names of the data columns the model was identified on.
+    alpha : float
+        Level of the intervals.
+    info : dict
+        Anything else worth keeping (ELS iterations, method, …); JSON-serialisable.
+    """
+
+    terms: list[Term]
+    coefficients: np.ndarray
+    std_errors: np.ndarray | None = None
+    ci_low: np.ndarray | None = None
+    ci_high: np.ndarray | None = None
+    sigma2: float = float("nan")
+    dof: int = 0
+    n_inputs: int = 1
+    input_columns: tuple[str, ...] = ()
+    output_column: str = "z"
+    alpha: float = 0.05
+    info: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.terms = parse_terms(self.terms)
+        self.coefficients = np.asarray(self.coefficients, dtype=float).reshape(-1)
+        if self.coefficients.shape[0] != len(self.terms):
+            raise NarmaxError(f"{len(self.terms)} terms but {self.coefficients.shape[0]} coefficients")
+        for name in ("std_errors", "ci_low", "ci_high"):
+            v = getattr(self, name)
+            if v is not None:
+                v = np.asarray(v, dtype=float).reshape(-1)
+                if v.shape != self.coefficients.shape:
+                    raise NarmaxError(f"{name} has {v.shape[0]} entries for {len(self.terms)} terms")
+                setattr(self, name, v)
+        allowed = set(input_names_for(self.n_inputs)) | {"z", "e"}
+        for t in self.terms:
+            if t.signals - allowed:
+                raise NarmaxError(f"term {str(t)!r} does not fit a model with {self.n_inputs} input(s)")
+        if not self.input_columns:
+            self.input_columns = tuple(input_names_for(self.n_inputs))
+        self.input_columns = tuple(self.input_columns)
+
+    # ------------------------------------------------------------------ basic properties
+    @property
+    def term_names(self) -> list[str]:
+        """Canonical text of the terms."""
+        return [str(t) for t in self.terms]
+
+    @property
+    def max_lag(self) -> int:
+        """Largest lag over the terms (the warm-up length of prediction and simulation)."""
+        return max((t.max_lag() for t in self.terms), default=0)
+
+    @property
+    def n_terms(self) -> int:
+        return len(self.terms)
+
+    def coefficient(self, term: str | Term) -> float:
+        """Coefficient of one term (by text or Term)."""
+        t = term if isinstance(term, Term) else Term.parse(term)
+        try:
+            return float(self.coefficients[self.terms.index(t)])
+        except ValueError:
+            raise NarmaxError(f"term {str(t)!r} is not in the model") from None
+
+    def stats(self) -> ParameterStats | None:
+        """t statistics of the coefficients from the standard errors (None without them)."""
+        if self.std_errors is None or self.dof <= 0:
+            return None
+        return parameter_stats(self.coefficients, np.diag(self.std_errors**2), self.dof, self.alpha)
+
+    # ------------------------------------------------------------------ prediction
+    def _records(self, data) -> list[Record]:
+        records = as_records(data)
+        for r in records:
+            if r.n_inputs != self.n_inputs:
+                raise DataError(f"model has {self.n_inputs} input(s), data has {r.n_inputs}")
+            if r.n_samples <= self.max_lag:
+                raise DataError(f"record of {r.n_samples} samples is not longer than the model's lag {self.max_lag}")
+        return records
+
+    def predict(self, data, *, start: int | None = None) -> np.ndarray:
+        """One-step-ahead prediction: measured past outputs and the model's own past prediction errors.
+
+        Parameters
+        ----------
+        data : Record, list of Record, or (u, z)
+            Records to predict (measured outputs are used as regressors).
+        start : int, optional
+            First predicted sample of each record (default the model's largest lag).
+
+        Returns
+        -------
+        ndarray
+            Predictions of all records concatenated (NaN during each record's warm-up).
+        """
+        s = self.max_lag if start is None else start
+        return np.concatenate(
+            [one_step_record(self.terms, self.coefficients, r, s)[0] for r in self._records(data)]
+        )
+
+    def prediction_errors(self, data, *, start: int | None = None) -> np.ndarray:
+        """One-step prediction errors ε = z − ẑ (zero during the warm-up), records concatenated."""
+        s = self.max_lag if start is None else start
+        return np.concatenate(
+            [one_step_record(self.terms, self.coefficients, r, s)[1] for r in self._records(data)]
+        )
+
+    def simulate(self, data, *, start: int | None = None) -> np.ndarray:
+        """Free-run simulation: the model's own past outputs, e = 0, measured outputs as initial conditions.
+
+        Parameters
+        ----------
+        data : Record, list of Record, or (u, z)
+            Inputs to simulate with; the measured outputs are used only before ``start``.
+        start : int, optional
+            First simulated sample (default the model's largest lag).
+
+        Returns
+        -------
+        ndarray
+            Simulated outputs of all records concatenated (NaN during the warm-up).
+        """
+        s = self.max_lag if start is None else start
+        return np.concatenate([free_run_record(self.terms, self.coefficients, r, s) for r in self._records(data)])
+
+    def evaluate(self, data) -> Prediction:
+        """One-step and free-run predictions with the measured output, for reports and metrics."""
+        records = self._records(data)
+        s = self.max_lag
+        outs = [one_step_record(self.terms, self.coefficients, r, s) for r in records]
+        sims = [free_run_record(self.terms, self.coefficients, r, s) for r in records]
+        return Prediction(
+            measured=np.concatenate([r.z for r in records]),
+            one_step=np.concatenate([o[0] for o in outs]),
+            free_run=np.concatenate(sims),
+            errors=np.concatenate([np.where(np.isnan(o[0]), np.nan, o[1]) for o in outs]),
+            start=s,
+        )
+
+    def fit_metrics(self, data) -> dict[str, float]:
+        """``one_step_vaf``, ``free_run_vaf``, ``one_step_nrmse_fit``, ``free_run_nrmse_fit`` on data."""
+        return self.evaluate(data).fit()
+
+    def residual_tests(self, data, max_lag: int = 20):
+        """Billings' correlation tests of the one-step prediction errors (:func:`narmax.metrics.correlation_tests`)."""
+        records = self._records(data)
+        pred = self.evaluate(records)
+        u = np.concatenate([r.u[:, 0] for r in records])
+        ok = ~np.isnan(pred.errors)
+        return correlation_tests(pred.errors[ok], u[ok], max_lag=max_lag)
+
+    # ------------------------------------------------------------------ reports
+    def summary_frame(self) -> pd.DataFrame:
+        """Coefficient table: estimate, std error, t, p, interval bounds (one row per term)."""
+        st = self.stats()
+        data: dict[str, Any] = {"coef": self.coefficients}
+        if st is not None:
+            data |= {"std_err": st.std_errors, "t": st.t_values, "p": st.p_values}
+        if self.ci_low is not None and self.ci_high is not None:
+            lo, hi = f"[{self.alpha / 2:.3f}", f"{1 - self.alpha / 2:.3f}]"
+            data |= {lo: self.ci_low, hi: self.ci_high}
+        return pd.DataFrame(data, index=pd.Index(self.term_names, name="term"))
+
+    def summary(self) -> str:
+        """A statsmodels-style text summary of the model and its coefficients."""
+        frame = self.summary_frame()
+        width = 78
+        lines = ["=" * width, "NARMAX model".center(width), "=" * width]
+        meta = [
+            ("Output", self.output_column),
+            ("Inputs", ", ".join(self.input_columns)),
+            ("Terms", str(self.n_terms)),
+            ("Residual dof", str(self.dof)),
+            ("sigma^2", f"{self.sigma2:.6g}"),
+        ]
+        for key in ("method", "n_samples", "els_iterations", "els_converged"):
+            if key in self.info:
+                meta.append((key.replace("_", " ").capitalize(), str(self.info[key])))
+        for i in range(0, len(meta), 2):
+            left = f"{meta[i][0] + ':':<16}{meta[i][1]:<23}"
+            right = f"{meta[i + 1][0] + ':':<16}{meta[i + 1][1]}" if i + 1 < len(meta) else ""
+            lines.append(left + right)
+        lines.append("-" * width)
+        lines.append(frame.to_string(float_format=lambda v: f"{v: .5g}"))
+        lines.append("=" * width)
+        return "\n".join(lines)
+
+    def equation(self, *, latex: bool = False, precision: int = 4, symbolic: bool = False) -> str:
+        """The model as a difference equation in the form of the paper's Eq. (23).
+
+        Parameters
+        ----------
+        latex : bool, default False
+            LaTeX instead of plain text.
+        precision : int, default 4
+            Significant digits of the coefficients.
+        symbolic : bool, default False
+            Write θ̂_0, θ̂_1, … instead of the numbers.
+        """
+        parts = []
+        for i, (term, c) in enumerate(zip(self.terms, self.coefficients, strict=True)):
+            if symbolic:
+                coef = f"\\hat{{\\theta}}_{{{i}}}" if latex else f"θ{i}"
+                sign = "+"
+            else:
+                sign = "-" if c < 0 else "+"
+                coef = f"{abs(c):.{precision}g}"
+            body = (term.latex() if latex else str(term)) if not term.is_constant else ""
+            joiner = " " if latex else "*"
+            piece = f"{coef}{joiner}{body}" if body else coef
+            parts.append((sign, piece))
+        lhs = "z(n)"
+        if not parts:
+            rhs = "e(n)"
+        else:
+            first_sign, first = parts[0]
+            rhs = ("-" if first_sign == "-" else "") + first
+            for sign, piece in parts[1:]:
+                rhs += f" {sign} {piece}"
+            rhs += " + e(n)"
+        return f"{lhs} = {rhs}"
+
+    # ------------------------------------------------------------------ JSON
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dictionary (floats round-trip exactly)."""
+
+        def arr(v):
+            return None if v is None else [float(x) for x in v]
+
+        return {
+            "format": "narmax-model",
+            "version": FORMAT_VERSION,
+            "terms": self.term_names,
+            "coefficients": arr(self.coefficients),
+            "std_errors": arr(self.std_errors),
+            "ci_low": arr(self.ci_low),
+            "ci_high": arr(self.ci_high),
+            "sigma2": float(self.sigma2),
+            "dof": int(self.dof),
+            "n_inputs": int(self.n_inputs),
+            "inputs": list(self.input_columns),
+            "output": self.output_column,
+            "alpha": float(self.alpha),
+            "info": self.info,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> NarmaxModel:
+        """Rebuild a model from :meth:`to_dict` output (or a ``narmax fit`` JSON)."""
+        try:
+            terms = data["terms"]
+            coefs = data["coefficients"]
+        except (KeyError, TypeError):
+            raise NarmaxError("model JSON needs 'terms' and 'coefficients'") from None
+        inputs = data.get("inputs") or []
+        n_inputs = int(data.get("n_inputs", len(inputs) or 1))
+        return cls(
+            terms=terms,
+            coefficients=np.asarray(coefs, dtype=float),
+            std_errors=data.get("std_errors"),
+            ci_low=data.get("ci_low"),
+            ci_high=data.get("ci_high"),
+            sigma2=float(data.get("sigma2", float("nan"))),
+            dof=int(data.get("dof", 0)),
+            n_inputs=n_inputs,
+            input_columns=tuple(inputs),
+            output_column=data.get("output", "z"),
+            alpha=float(data.get("alpha", 0.05)),
+            info=dict(data.get("info", {})),
+        )
+
+    def to_json(self, **kwargs) -> str:
+        """JSON text of :meth:`to_dict`."""
+        return json.dumps(self.to_dict(), **kwargs)
+
+    @classmethod
+    def from_json(cls, text: str) -> NarmaxModel:
+        """Parse :meth:`to_json` output."""
+        try:
+            return cls.from_dict(json.loads(text))
+        except json.JSONDecodeError as exc:
+            raise NarmaxError(f"not valid model JSON: {exc}") from None
+
+    def save(self, path: str | Path) -> None:
+        """Write the model as JSON (atomically: no partial file is ever left)."""
+        from .io import atomic_write_text
+
+        atomic_write_text(path, self.to_json(indent=2))
+
+    @classmethod
+    def load(cls, path: str | Path) -> NarmaxModel:
+        """Read a model written by :meth:`save` (or a ``narmax fit --json`` file)."""
+        try:
+            text = Path(path).read_text()
+        except OSError as exc:
+            raise NarmaxError(f"cannot read model file {path}: {exc.strerror}") from None
+        return cls.from_json(text)
