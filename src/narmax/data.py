@@ -63,7 +63,7 @@ class Record:
             bad = int(np.argwhere(~np.isfinite(u))[0, 0])
             raise DataError(f"input contains a non-finite value (first at sample {bad})")
         if not np.all(np.isfinite(z)):
-            bad = int(np.argwhere(~np.isfinite(z))[0])
+            bad = int(np.flatnonzero(~np.isfinite(z))[0])
             raise DataError(f"output contains a non-finite value (first at sample {bad})")
         if self.fs is not None and not (np.isfinite(self.fs) and self.fs > 0):
             raise DataError(f"sampling rate must be positive and finite, got {self.fs}")

@@ -268,6 +268,7 @@ def extended_least_squares(
     tol: float = 1e-6,
     initial_errors: np.ndarray | None = None,
     warn: bool = True,
+    residuals: str = "regression",
 ) -> ELSResult:
     """Extended least squares (Sec. III): iterate prediction errors → noise regressors → refit.
 
@@ -286,6 +287,12 @@ def extended_least_squares(
         residuals of least squares on the process (non-noise) terms alone.
     warn : bool, default True
         Emit a :class:`ConvergenceWarning` when ``max_iter`` is reached without convergence.
+    residuals : {"regression", "recursive"}, default "regression"
+        How each iteration's prediction errors are formed: ``"regression"`` takes the residuals
+        ε = z − Ψ(ε_prev)θ of the fit itself (pseudo-linear regression; its energy can never
+        exceed the output's); ``"recursive"`` runs the model's one-step predictor, feeding back
+        its own errors (Panuska's form), which diverges when the estimated noise model is unstable.
+        Both have the same fixed point.
 
     Returns
     -------
@@ -304,6 +311,8 @@ def extended_least_squares(
     noise = design.noise_mask[cols]
     if max_iter < 1:
         raise ParameterError(f"max_iter must be >= 1, got {max_iter}")
+    if residuals not in ("regression", "recursive"):
+        raise ParameterError(f"residuals must be 'regression' or 'recursive', got {residuals!r}")
     if not noise.any():
         psi = design.matrix(None, cols)
         fit = lstsq_qr(psi, y, names)
@@ -319,7 +328,7 @@ def extended_least_squares(
     for it in range(1, max_iter + 1):
         psi = design.matrix(eps, cols)
         fit = lstsq_qr(psi, y, names)
-        new_eps = fit.residuals
+        new_eps = fit.residuals if residuals == "regression" else _recursive_errors(design, cols, fit.theta)
         energy = float(new_eps @ new_eps)
         if not np.isfinite(energy) or energy > limit:
             raise ELSDivergenceError(
@@ -341,3 +350,15 @@ def extended_least_squares(
             stacklevel=2,
         )
     return ELSResult(cols, fit.theta, eps, fit, psi, it, converged, changes)
+
+
+def _recursive_errors(design: Design, cols: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """One-step prediction errors of the model (columns ``cols``, coefficients ``theta``) on the design rows."""
+    from .recursion import one_step_record
+
+    terms = [design.terms[c] for c in cols]
+    out = []
+    for r in design.records:
+        _, eps = one_step_record(terms, theta, r, design.max_lag)
+        out.append(eps[design.max_lag :])
+    return np.concatenate(out)

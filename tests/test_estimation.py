@@ -1,0 +1,125 @@
+"""Least squares, ELS and parameter statistics, pinned against statsmodels and a known NARMAX system."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import statsmodels.api as sm
+from conftest import BILLINGS_TERMS, BILLINGS_THETA, billings_narmax
+
+from narmax import Design, ELSDivergenceError, RankDeficientError, Record, extended_least_squares, lstsq_qr
+from narmax.candidates import parse_spec
+from narmax.estimation import parameter_stats
+from narmax.terms import parse_terms
+
+
+def test_ols_statistics_equal_statsmodels():
+    rng = np.random.default_rng(1)
+    u = rng.uniform(-1, 1, 600)
+    z = np.zeros(600)
+    for k in range(2, 600):
+        z[k] = 0.3 * z[k - 1] + 0.8 * u[k - 1] - 0.2 * u[k - 2] ** 2 + 0.05 * rng.normal()
+    design = Design(parse_spec("poly:nu=2,nz=2,ne=0,degree=2,umin=1").terms, Record(u, z))
+    psi = design.matrix()
+    fit = lstsq_qr(psi, design.target, design.term_names)
+    st = parameter_stats(fit.theta, fit.covariance(), fit.dof, alpha=0.05)
+    ref = sm.OLS(design.target, psi).fit()
+    np.testing.assert_allclose(fit.theta, ref.params, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(st.std_errors, ref.bse, rtol=1e-8)
+    np.testing.assert_allclose(st.t_values, ref.tvalues, rtol=1e-8)
+    np.testing.assert_allclose(st.p_values, ref.pvalues, rtol=1e-6, atol=1e-300)
+    ci = ref.conf_int(alpha=0.05)
+    np.testing.assert_allclose(st.ci_low, ci[:, 0], rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(st.ci_high, ci[:, 1], rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(fit.sigma2, ref.scale, rtol=1e-10)
+    assert fit.dof == ref.df_resid
+
+
+def test_els_removes_least_squares_bias():
+    """Billings' example, N = 2,000, 12 realizations: ELS unbiased and within 3 standard errors, LS biased.
+
+    The ELS standard error of z(n-1) is optimistic (the pseudo-linear regression ignores that the
+    noise regressors are themselves estimated; measured spread of its z-score ~1.4), so a few
+    single realizations may sit just beyond 3 SE; the test allows one in twelve.
+    """
+    terms = parse_terms(BILLINGS_TERMS)
+    els_z, ls_z = [], []
+    for seed in range(12):
+        u, z, _ = billings_narmax(2000, seed)
+        design = Design(terms, Record(u, z))
+        els = extended_least_squares(design)
+        assert els.converged and els.iterations > 1
+        se = np.sqrt(np.diag(els.covariance()))
+        els_z.append((els.theta - BILLINGS_THETA) / se)
+        ls = lstsq_qr(design.matrix(None, [0, 1, 2]), design.target)
+        ls_z.append((ls.theta - BILLINGS_THETA[:3]) / np.sqrt(np.diag(ls.covariance())))
+    els_z, ls_z = np.array(els_z), np.array(ls_z)
+    within = np.all(np.abs(els_z) < 3, axis=1)
+    assert within.sum() >= 11, els_z
+    assert np.all(np.abs(els_z.mean(axis=0)) < 1.0), els_z.mean(axis=0)
+    # LS puts z(n-1) several standard errors too high on average (it is correlated with e(n-1))
+    assert ls_z[:, 0].mean() > 2.5, ls_z[:, 0]
+    assert np.sum(np.abs(ls_z[:, 0]) > 3) >= 4
+
+
+def test_els_records_iterations_and_convergence():
+    u, z, _ = billings_narmax(800, 3)
+    design = Design(parse_terms(BILLINGS_TERMS), Record(u, z))
+    res = extended_least_squares(design, max_iter=2, warn=False)
+    assert res.iterations == 2 and not res.converged and len(res.changes) == 2
+    with pytest.warns(UserWarning, match="did not converge"):
+        extended_least_squares(design, max_iter=1)
+    full = extended_least_squares(design, tol=1e-8)
+    assert full.converged and full.changes[-1] < 1e-8
+
+
+def test_rank_deficient_names_dependent_terms():
+    rng = np.random.default_rng(0)
+    u = rng.normal(size=300)
+    z = rng.normal(size=300)
+    design = Design(parse_terms(["1", "u(n-1)", "u(n-1)^2"]), Record(np.ones(300) * 2.0, z))
+    with pytest.raises(RankDeficientError, match="linear combination of") as info:
+        extended_least_squares(design)
+    assert set(info.value.dependent_terms) >= {"1"} or "u(n-1)" in str(info.value)
+    design = Design(parse_terms(["u(n-1)", "u(n-2)", "z(n-1)"]), Record(np.column_stack([u]), z))
+    psi = design.matrix()
+    psi[:, 2] = 2 * psi[:, 0] - psi[:, 1]
+    with pytest.raises(RankDeficientError) as info:
+        lstsq_qr(psi, design.target, design.term_names)
+    msg = str(info.value)
+    assert all(name in msg for name in ("u(n-1)", "u(n-2)", "z(n-1)")), msg
+
+
+def test_els_divergence_is_reported():
+    rng = np.random.default_rng(0)
+    n = 400
+    z = rng.normal(size=n) * 1e-3
+    z[::7] = 50.0  # spikes the cubic noise term amplifies without bound
+    design = Design(parse_terms(["e(n-1)^3", "e(n-1)^2", "z(n-1)"]), Record(rng.normal(size=n), z))
+    with pytest.raises(ELSDivergenceError, match="diverged"):
+        extended_least_squares(design, max_iter=200, warn=False, residuals="recursive")
+    # the pseudo-linear form cannot blow up (its residual energy is bounded by the output's) but does not converge
+    res = extended_least_squares(design, max_iter=20, warn=False)
+    assert not res.converged
+
+
+def test_recursive_and_regression_residuals_reach_the_same_fixed_point():
+    u, z, _ = billings_narmax(1500, 5)
+    design = Design(parse_terms(BILLINGS_TERMS), Record(u, z))
+    a = extended_least_squares(design, tol=1e-10, max_iter=200)
+    b = extended_least_squares(design, tol=1e-10, max_iter=200, residuals="recursive")
+    np.testing.assert_allclose(a.theta, b.theta, rtol=1e-6)
+    assert b.iterations < a.iterations
+
+
+def test_multi_record_rows_never_cross_boundaries():
+    rng = np.random.default_rng(0)
+    a = Record(rng.normal(size=50), rng.normal(size=50))
+    b = Record(rng.normal(size=40), rng.normal(size=40))
+    d = Design(parse_terms(["u(n-2)", "z(n-1)"]), [a, b])
+    psi = d.matrix()
+    assert d.n_rows == 48 + 38
+    np.testing.assert_array_equal(psi[:48, 0], a.u[:48, 0])
+    np.testing.assert_array_equal(psi[48:, 0], b.u[:38, 0])
+    np.testing.assert_array_equal(psi[48:, 1], b.z[1:39])
+    np.testing.assert_array_equal(d.target[48:], b.z[2:])

@@ -1,0 +1,144 @@
+"""The fitted model: one-step and free-run recursions against plain loops, JSON, reports, estimator API."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from conftest import billings_narmax
+
+from narmax import DataError, NarmaxModel, NarmaxRegressor, ParameterError, Record, register_basis
+
+TERMS = ["1", "z(n-1)", "z(n-2)^2", "u(n)", "u(n-1)*z(n-1)", "tanh[z(n-2),0.5]", "tanh[u(n-1)]",
+         "e(n-1)", "u(n-2)*e(n-2)", "tanh[e(n-1),0.3]", "z(n-1)*e(n-1)"]
+THETA = np.array([0.05, 0.4, -0.1, 0.7, 0.2, 0.3, -0.4, 0.3, 0.1, 0.05, 0.02])
+
+
+def _reference_loops(theta, u, z, basis=math.tanh):
+    """Obviously-correct per-sample loops for the TERMS model."""
+    n = len(z)
+    start = 2
+    zh = np.full(n, np.nan)
+    eps = np.zeros(n)
+    for k in range(start, n):
+        zh[k] = (theta[0] + theta[1] * z[k - 1] + theta[2] * z[k - 2] ** 2 + theta[3] * u[k]
+                 + theta[4] * u[k - 1] * z[k - 1] + theta[5] * basis(z[k - 2] / 0.5) + theta[6] * basis(u[k - 1])
+                 + theta[7] * eps[k - 1] + theta[8] * u[k - 2] * eps[k - 2] + theta[9] * basis(eps[k - 1] / 0.3)
+                 + theta[10] * z[k - 1] * eps[k - 1])
+        eps[k] = z[k] - zh[k]
+    ys = np.array(z, dtype=float)
+    for k in range(start, n):
+        ys[k] = (theta[0] + theta[1] * ys[k - 1] + theta[2] * ys[k - 2] ** 2 + theta[3] * u[k]
+                 + theta[4] * u[k - 1] * ys[k - 1] + theta[5] * basis(ys[k - 2] / 0.5) + theta[6] * basis(u[k - 1])
+                 + theta[9] * basis(0.0))
+    ys[:start] = np.nan
+    return zh, eps, ys
+
+
+@pytest.fixture
+def data():
+    rng = np.random.default_rng(4)
+    u = rng.uniform(-1, 1, 500)
+    z = rng.normal(scale=0.5, size=500)
+    return u, z
+
+
+def test_one_step_and_free_run_equal_plain_loops(data):
+    u, z = data
+    model = NarmaxModel(TERMS, THETA)
+    zh, eps, ys = _reference_loops(THETA, u, z)
+    rec = Record(u, z)
+    np.testing.assert_allclose(model.predict(rec), zh, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(model.prediction_errors(rec)[2:], eps[2:], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(model.simulate(rec), ys, rtol=1e-12, atol=1e-12)
+
+
+def test_user_basis_runs_in_python_fallback(data):
+    u, z = data
+    register_basis("mytanh", lambda x, s: np.tanh(x / s), overwrite=True)
+    terms = [t.replace("tanh", "mytanh") for t in TERMS]
+    model = NarmaxModel(terms, THETA)
+    zh, eps, ys = _reference_loops(THETA, u, z)
+    np.testing.assert_allclose(model.predict(Record(u, z)), zh, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(model.simulate(Record(u, z)), ys, rtol=1e-12, atol=1e-12)
+
+
+def test_several_records_are_predicted_separately(data):
+    u, z = data
+    model = NarmaxModel(TERMS, THETA)
+    a, b = Record(u[:200], z[:200]), Record(u[200:], z[200:])
+    both = model.simulate([a, b])
+    np.testing.assert_array_equal(both[:200], model.simulate(a))
+    np.testing.assert_array_equal(both[200:], model.simulate(b))
+    assert np.isnan(both[200]) and np.isnan(both[201])
+
+
+def test_json_round_trip_is_exact(tmp_path):
+    u, z, _ = billings_narmax(600, 1)
+    est = NarmaxRegressor(candidates="terms:z(n-1);u(n-2);u(n-2)^2;e(n-1);u(n-1)*e(n-2)", method="none").fit(u, z)
+    model = est.model_
+    path = tmp_path / "m.json"
+    model.save(path)
+    again = NarmaxModel.load(path)
+    assert again.to_dict() == model.to_dict()
+    assert again.term_names == model.term_names
+    np.testing.assert_array_equal(again.coefficients, model.coefficients)
+    np.testing.assert_array_equal(again.predict(Record(u, z)), model.predict(Record(u, z)))
+    assert json.loads(path.read_text())["format"] == "narmax-model"
+
+
+def test_summary_equation_and_frame():
+    u, z, _ = billings_narmax(800, 2)
+    est = NarmaxRegressor(candidates="terms:z(n-1);u(n-2);u(n-2)^2;e(n-1);u(n-1)*e(n-2)", method="none").fit(u, z)
+    m = est.model_
+    frame = m.summary_frame()
+    assert list(frame.index) == m.term_names
+    assert {"coef", "std_err", "t", "p"} <= set(frame.columns)
+    text = m.summary()
+    assert "u(n-1)*e(n-2)" in text and "NARMAX model" in text
+    eq = m.equation()
+    assert eq.startswith("z(n) = ") and eq.endswith("+ e(n)") and "*u(n-2)^2" in eq
+    assert "\\hat{\\theta}_{0} z(n-1)" in m.equation(latex=True, symbolic=True)
+
+
+def test_estimator_protocol():
+    est = NarmaxRegressor(method="none", alpha=0.1)
+    assert est.get_params()["alpha"] == 0.1
+    assert est.set_params(alpha=0.2) is est and est.alpha == 0.2
+    with pytest.raises(ParameterError, match="invalid parameter"):
+        est.set_params(bogus=1)
+    with pytest.raises(ParameterError, match="not fitted"):
+        est.predict(np.zeros(10))
+    u, z, _ = billings_narmax(600, 3)
+    est = NarmaxRegressor(candidates="terms:z(n-1);u(n-2);u(n-2)^2;e(n-1);u(n-1)*e(n-2)", method="none").fit(u, z)
+    assert 0.8 < est.score(u, z) <= 1.0
+    assert est.predict(u, z, mode="one_step").shape == (600,)
+    assert hasattr(est, "model_") and hasattr(est, "selection_")
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [({"alpha": 1.5}, "alpha"), ({"alpha": 0.0}, "alpha"), ({"n_bootstrap": 0}, "n_bootstrap"),
+     ({"method": "magic"}, "method"), ({"max_iter": 0}, "max_iter"), ({"forced": ["u(n-7)"]}, "not a candidate")],
+)
+def test_bad_estimator_parameters(kwargs, match):
+    u, z, _ = billings_narmax(300, 0)
+    with pytest.raises(ParameterError, match=match):
+        NarmaxRegressor(candidates="poly:nu=2,nz=1,ne=0,degree=1", **({"method": "none"} | kwargs)).fit(u, z)
+
+
+def test_bad_data():
+    u, z, _ = billings_narmax(300, 0)
+    est = NarmaxRegressor(candidates="poly:nu=2,nz=1,ne=0,degree=1", method="none")
+    with pytest.raises(DataError, match="different lengths"):
+        est.fit(u[:-1], z)
+    bad = z.copy()
+    bad[5] = np.nan
+    with pytest.raises(DataError, match="non-finite"):
+        est.fit(u, bad)
+    with pytest.raises(DataError, match="constant"):
+        est.fit(np.ones(300), z)
+    with pytest.raises(DataError, match="too few samples"):
+        NarmaxRegressor(candidates="poly:nu=2,nz=2,ne=0,degree=3", method="none").fit(u[:12], z[:12])
