@@ -9,8 +9,8 @@ import sys
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import billings_narmax
 
+from conftest import billings_narmax
 from narmax.cli import main
 
 CANDS = "poly:nu=2,nz=2,ne=2,degree=2,umin=1"

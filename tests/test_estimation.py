@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import statsmodels.api as sm
-from conftest import BILLINGS_TERMS, BILLINGS_THETA, billings_narmax
 
+from conftest import BILLINGS_TERMS, BILLINGS_THETA, billings_narmax
 from narmax import Design, ELSDivergenceError, RankDeficientError, Record, extended_least_squares, lstsq_qr
 from narmax.candidates import parse_spec
 from narmax.estimation import parameter_stats
@@ -123,3 +123,25 @@ def test_multi_record_rows_never_cross_boundaries():
     np.testing.assert_array_equal(psi[48:, 0], b.u[:38, 0])
     np.testing.assert_array_equal(psi[48:, 1], b.z[1:39])
     np.testing.assert_array_equal(d.target[48:], b.z[2:])
+
+
+def test_pem_refinement_recovers_aeroelastic_truth_where_els_oscillates():
+    """Output noise on a lightly damped system breaks the SPR condition ELS needs; Gauss-Newton PEM does not."""
+    import warnings
+
+    from narmax.systems.aeroelastic import paper_preset
+
+    system = paper_preset()
+    sim = system.simulate(10000, snr_db=20.0, seed=3)
+    truth = system.narmax_truth()
+    design = Design(parse_terms(truth.terms), sim.to_record())
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        els = extended_least_squares(design, max_iter=30)
+    assert not els.converged
+    pem = extended_least_squares(design, refine="pem")
+    assert pem.refinement == "pem" and pem.converged and pem.excluded_rows > 0
+    z = (pem.theta - truth.coefficients) / np.sqrt(np.diag(pem.covariance()))
+    assert np.all(np.abs(z) < 4), z
+    z_els = (els.theta - truth.coefficients) / np.sqrt(np.diag(els.covariance()))
+    assert np.max(np.abs(z_els)) > 10

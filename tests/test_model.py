@@ -7,8 +7,8 @@ import math
 
 import numpy as np
 import pytest
-from conftest import billings_narmax
 
+from conftest import billings_narmax
 from narmax import DataError, NarmaxModel, NarmaxRegressor, ParameterError, Record, register_basis
 
 TERMS = ["1", "z(n-1)", "z(n-2)^2", "u(n)", "u(n-1)*z(n-1)", "tanh[z(n-2),0.5]", "tanh[u(n-1)]",

@@ -232,6 +232,13 @@ class ELSResult:
     converged : bool
     changes : list of float
         Relative residual change per iteration.
+    refinement : str
+        ``"pem"`` when the estimate was finished by Gauss–Newton prediction-error refinement
+        (then ``fit``/``psi`` hold the linearisation Ψ_eff = −∂ε/∂θ), else ``"none"``.
+    refine_iterations : int
+        Gauss–Newton iterations of the refinement.
+    excluded_rows : int
+        Burn-in rows left out of the refinement's criterion (their residual is 0; not counted in ``dof``).
     """
 
     columns: np.ndarray
@@ -242,6 +249,9 @@ class ELSResult:
     iterations: int
     converged: bool
     changes: list[float] = field(default_factory=list)
+    refinement: str = "none"
+    refine_iterations: int = 0
+    excluded_rows: int = 0
 
     def covariance(self) -> np.ndarray:
         """P̂ = σ̂²(ΨᵀΨ)⁻¹ with σ̂² from the final prediction errors (Eq. 10)."""
@@ -253,7 +263,7 @@ class ELSResult:
 
     @property
     def dof(self) -> int:
-        return int(self.residuals.shape[0] - self.columns.shape[0])
+        return int(self.residuals.shape[0] - self.excluded_rows - self.columns.shape[0])
 
     @property
     def sigma2(self) -> float:
@@ -269,6 +279,8 @@ def extended_least_squares(
     initial_errors: np.ndarray | None = None,
     warn: bool = True,
     residuals: str = "regression",
+    refine: str = "none",
+    auto_switch: int = 10,
 ) -> ELSResult:
     """Extended least squares (Sec. III): iterate prediction errors → noise regressors → refit.
 
@@ -293,6 +305,15 @@ def extended_least_squares(
         exceed the output's); ``"recursive"`` runs the model's one-step predictor, feeding back
         its own errors (Panuska's form), which diverges when the estimated noise model is unstable.
         Both have the same fixed point.
+    refine : {"none", "auto", "pem"}, default "none"
+        Prediction-error (Gauss–Newton) refinement, see :mod:`narmax.pem`.  ``"auto"`` switches to it
+        when ELS has not converged after ``auto_switch`` iterations (or diverges), ``"pem"`` always
+        refines the ELS estimate, ``"none"`` is plain ELS.  The convergence test of the refinement
+        is a relative decrease of the prediction-error energy below ``tol``.  With ``"auto"`` a failed
+        refinement (unstable error recursion) falls back to the ELS estimate with a warning.  The
+        default is plain ELS, the paper's estimator; see docs/estimation.md for when to refine.
+    auto_switch : int, default 10
+        ELS iterations before ``refine="auto"`` gives up on plain ELS.
 
     Returns
     -------
@@ -313,6 +334,8 @@ def extended_least_squares(
         raise ParameterError(f"max_iter must be >= 1, got {max_iter}")
     if residuals not in ("regression", "recursive"):
         raise ParameterError(f"residuals must be 'regression' or 'recursive', got {residuals!r}")
+    if refine not in ("auto", "pem", "none"):
+        raise ParameterError(f"refine must be 'auto', 'pem' or 'none', got {refine!r}")
     if not noise.any():
         psi = design.matrix(None, cols)
         fit = lstsq_qr(psi, y, names)
@@ -325,12 +348,16 @@ def extended_least_squares(
     limit = 1e6 * max(float(y @ y), np.finfo(float).tiny)
     changes: list[float] = []
     converged = False
-    for it in range(1, max_iter + 1):
+    els_limit = min(max_iter, auto_switch) if refine == "auto" else max_iter
+    fit = None
+    for it in range(1, els_limit + 1):
         psi = design.matrix(eps, cols)
         fit = lstsq_qr(psi, y, names)
         new_eps = fit.residuals if residuals == "regression" else _recursive_errors(design, cols, fit.theta)
         energy = float(new_eps @ new_eps)
         if not np.isfinite(energy) or energy > limit:
+            if refine != "none":
+                break  # hand over to the prediction-error refinement
             raise ELSDivergenceError(
                 f"extended least squares diverged at iteration {it}: residual energy {energy:.3g} "
                 f"exceeds 1e6 times the output energy"
@@ -342,6 +369,16 @@ def extended_least_squares(
         if change < tol:
             converged = True
             break
+    if refine == "pem" or (refine == "auto" and not converged):
+        try:
+            return _refine(design, cols, fit.theta, it, changes, max_iter, tol, warn, limit)
+        except (RankDeficientError, ELSDivergenceError) as exc:
+            if refine == "pem" or fit is None:
+                raise
+            warnings.warn(f"prediction-error refinement failed ({exc}); keeping the ELS estimate",
+                          ConvergenceWarning, stacklevel=2)
+            if not np.isfinite(float(eps @ eps)):
+                raise
     if not converged and warn:
         warnings.warn(
             f"extended least squares did not converge in {max_iter} iterations "
@@ -362,3 +399,21 @@ def _recursive_errors(design: Design, cols: np.ndarray, theta: np.ndarray) -> np
         _, eps = one_step_record(terms, theta, r, design.max_lag)
         out.append(eps[design.max_lag :])
     return np.concatenate(out)
+
+
+def _refine(design, cols, theta0, els_iterations, changes, max_iter, tol, warn, limit) -> ELSResult:
+    from .pem import gauss_newton
+
+    theta, eps, fit, psi_eff, gn_it, gn_conv, excluded = gauss_newton(design, cols, theta0, max_iter=max_iter, tol=tol)
+    energy = float(eps @ eps)
+    if not np.isfinite(energy) or energy > limit:
+        raise ELSDivergenceError(
+            f"prediction-error estimation diverged: residual energy {energy:.3g} exceeds 1e6 times the output energy"
+        )
+    if not gn_conv and warn:
+        warnings.warn(
+            f"prediction-error refinement did not converge in {max_iter} Gauss-Newton iterations",
+            ConvergenceWarning,
+            stacklevel=3,
+        )
+    return ELSResult(cols, theta, eps, fit, psi_eff, els_iterations, gn_conv, changes, "pem", gn_it, excluded)
