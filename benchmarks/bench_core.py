@@ -30,14 +30,15 @@ def main(n: int = 80_000) -> None:
     record = system.simulate(n, snr_db=10.0, seed=0).to_record()
     cset = parse_spec("additive:nu=4,nz=4,ne=4,basis=tanh")
     warnings.simplefilter("ignore")
-    for mode in ("regression", "recursive"):
+    for mode in ("regression",):
         def build_and_els(mode=mode):
             design = Design(cset.terms, record)
-            return extended_least_squares(design, residuals=mode, max_iter=100)
+            return extended_least_squares(design, residuals=mode, max_iter=20)
 
         build_and_els()  # compile the numba kernels
-        t, els = best_of(build_and_els)
-        print(f"Psi + ELS ({mode:10s}) N={n}: {t * 1e3:7.1f} ms  iterations={els.iterations} converged={els.converged}")
+        t, els = best_of(build_and_els, repeat=2)
+        print(f"Psi + ELS ({mode}) N={n}: {t * 1e3:7.1f} ms for {els.iterations} iterations "
+              f"({t / els.iterations * 1e3:.1f} ms/iteration), converged={els.converged}")
     t_build, design = best_of(lambda: Design(cset.terms, record))
     print(f"Psi of the fixed columns only:        {t_build * 1e3:7.1f} ms")
     model = NarmaxModel(cset.terms, els.theta)

@@ -130,6 +130,15 @@ def fit(data, inputs, output, spec, method, alpha, n_bootstrap, seed, validation
         est.model_.save(model_out)
 
 
+# --------------------------------------------------------------------------- simulate, demo
+
+from .demo import demo_command as _demo_command  # noqa: E402
+from .demo import simulate_command as _simulate_command  # noqa: E402
+
+cli.add_command(_simulate_command)
+cli.add_command(_demo_command)
+
+
 # --------------------------------------------------------------------------- entry point
 
 
@@ -160,3 +169,11 @@ def main(argv: list[str] | None = None) -> int:
 if __name__ == "__main__":  # pragma: no cover
     sys.exit(main())
 
+
+from .studies.montecarlo_cli import montecarlo as _montecarlo_command  # noqa: E402
+
+cli.add_command(_montecarlo_command)
+
+from .studies.scale_search_cli import scale_search as _scale_search_command  # noqa: E402
+
+cli.add_command(_scale_search_command)

@@ -3,6 +3,17 @@
 A method is a function ``method(design, *, alpha, n_bootstrap, seed, forced, **options) ->
 SelectionResult`` registered under a name with :func:`register_method`; the estimator, the CLI and
 the studies call :func:`select_structure` and never know which method runs.
+
+Built-in methods (see ``docs/selection.md`` for the algorithms, options and the measurements
+behind every default):
+
+``bootstrap``        residual bootstrap + backward elimination (Sec. IV.C) — the default
+``ttest``            t tests on ELS estimates + backward elimination (Sec. IV.A)
+``stepwise``         stepwise regression with F_in / F_out (Sec. IV.B)
+``frols``            orthogonal forward regression with the error-reduction ratio
+``frols+bootstrap``  FROLS pre-selection, then bootstrap backward elimination
+``frols+ttest``      FROLS pre-selection, then t-test backward elimination
+``none``             ELS of the whole candidate set
 """
 
 from __future__ import annotations
@@ -14,11 +25,19 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import ParameterError
+from ..errors import NarmaxError, ParameterError
 from ..estimation import ELSResult, check_alpha, extended_least_squares, parameter_stats
 from ..regressors import Design
+from ..terms import Term
 
-__all__ = ["SelectionResult", "register_method", "select_structure", "method_names", "t_intervals"]
+__all__ = [
+    "SelectionResult",
+    "register_method",
+    "select_structure",
+    "method_names",
+    "t_intervals",
+    "resolve_forced",
+]
 
 
 @dataclass
@@ -36,9 +55,14 @@ class SelectionResult:
         Per selected term: standard errors and the (1 − alpha) interval the method used
         (t-based, or bootstrap percentile).
     history : list of dict
-        Elimination / inclusion steps: ``{"step", "removed" | "added", "statistic", "n_terms"}``.
+        Elimination / inclusion steps: ``{"step", "action", "removed", "added", "statistic",
+        "statistic_name", "n_terms", "els_iterations"}``.
     info : dict
-        Method-specific details (ELS iterations, bootstrap settings, warnings, elapsed_s …).
+        Method-specific details (ELS iterations, bootstrap settings, warnings, ``elapsed_s`` …).
+    statistics : dict of str to ndarray
+        Per selected term statistics, e.g. ``"t"``, ``"p_value"`` (t test), ``"boot_z"``,
+        ``"asl"`` (bootstrap achieved significance level), ``"F_out"`` (stepwise), ``"err"``
+        (FROLS error-reduction ratio).
     """
 
     method: str
@@ -49,6 +73,21 @@ class SelectionResult:
     ci_high: np.ndarray
     history: list[dict[str, Any]] = field(default_factory=list)
     info: dict[str, Any] = field(default_factory=dict)
+    statistics: dict[str, np.ndarray] = field(default_factory=dict)
+
+    @property
+    def elapsed_s(self) -> float:
+        """Wall-clock time of the detection (seconds)."""
+        return float(self.info.get("elapsed_s", float("nan")))
+
+    @property
+    def n_terms(self) -> int:
+        """Number of selected terms."""
+        return int(self.selected.shape[0])
+
+    def terms(self, design: Design) -> list[Term]:
+        """The selected terms of ``design``."""
+        return [design.terms[i] for i in self.selected]
 
 
 MethodFunc = Callable[..., SelectionResult]
@@ -56,7 +95,20 @@ _METHODS: dict[str, MethodFunc] = {}
 
 
 def register_method(name: str, func: MethodFunc | None = None):
-    """Register a structure-detection method under ``name`` (usable as a decorator)."""
+    """Register a structure-detection method under ``name`` (usable as a decorator).
+
+    Parameters
+    ----------
+    name : str
+        Method name used by :func:`select_structure`, the estimator and the CLI.
+    func : callable, optional
+        The method; omit to use as a decorator.
+
+    Returns
+    -------
+    callable
+        The registered function (or the decorator).
+    """
 
     def deco(f: MethodFunc) -> MethodFunc:
         _METHODS[name] = f
@@ -82,6 +134,35 @@ def t_intervals(els: ELSResult, alpha: float) -> tuple[np.ndarray, np.ndarray, n
     return st.std_errors, st.ci_low, st.ci_high
 
 
+def resolve_forced(design: Design, forced: Sequence[int | str | Term]) -> list[int]:
+    """Column indices of forced terms given as indices, canonical text or :class:`Term` objects.
+
+    Raises
+    ------
+    ParameterError
+        If a forced term is not a candidate (or an index is out of range).
+    """
+    out: list[int] = []
+    for f in forced:
+        if isinstance(f, bool):
+            raise ParameterError(f"forced terms must be column indices, term text or Terms; got {f!r}")
+        if isinstance(f, int | np.integer):
+            if not 0 <= int(f) < design.p:
+                raise ParameterError(f"forced column {int(f)} is not a candidate (there are {design.p})")
+            idx = int(f)
+        else:
+            try:
+                term = f if isinstance(f, Term) else Term.parse(str(f))
+            except NarmaxError as exc:
+                raise ParameterError(f"forced term {f!r} is not a valid term: {exc}") from None
+            if term not in design.terms:
+                raise ParameterError(f"forced term {str(term)!r} is not a candidate")
+            idx = design.terms.index(term)
+        if idx not in out:
+            out.append(idx)
+    return out
+
+
 def select_structure(
     design: Design,
     method: str = "bootstrap",
@@ -89,7 +170,7 @@ def select_structure(
     alpha: float = 0.05,
     n_bootstrap: int = 100,
     seed: int | np.random.SeedSequence | None = 0,
-    forced: Sequence[int] = (),
+    forced: Sequence[int | str | Term] = (),
     **options: Any,
 ) -> SelectionResult:
     """Run structure detection ``method`` on ``design``.
@@ -101,15 +182,17 @@ def select_structure(
     method : str, default "bootstrap"
         A registered method name (see :func:`method_names`).
     alpha : float, default 0.05
-        Significance level γ of the tests / intervals.
+        Significance level γ of the tests / intervals (family-wise over the candidate set with the
+        default ``correction="bonferroni"``; per term with ``correction="none"``).
     n_bootstrap : int, default 100
         Bootstrap replicates B (bootstrap-based methods only).
     seed : int or SeedSequence, default 0
-        Seed of every random draw.
-    forced : sequence of int
-        Columns that are always kept.
+        Seed of every random draw (``None``: fresh entropy, recorded in ``info["seed_entropy"]``).
+    forced : sequence of int, str or Term
+        Terms that are always kept (column indices, canonical text or Terms).
     **options
-        Method-specific options.
+        Method-specific options (see ``docs/selection.md``); unknown names raise
+        :class:`~narmax.errors.ParameterError`.
 
     Returns
     -------
@@ -119,13 +202,11 @@ def select_structure(
     alpha = check_alpha(alpha)
     if method not in _METHODS:
         raise ParameterError(f"unknown structure-detection method {method!r} (known: {', '.join(sorted(_METHODS))})")
-    forced = [int(f) for f in forced]
-    for f in forced:
-        if not 0 <= f < design.p:
-            raise ParameterError(f"forced column {f} is not a candidate (there are {design.p})")
+    forced_idx = resolve_forced(design, forced)
     t0 = time.perf_counter()
-    result = _METHODS[method](design, alpha=alpha, n_bootstrap=n_bootstrap, seed=seed, forced=forced, **options)
-    result.info.setdefault("elapsed_s", time.perf_counter() - t0)
+    result = _METHODS[method](design, alpha=alpha, n_bootstrap=n_bootstrap, seed=seed, forced=forced_idx, **options)
+    result.info["elapsed_s"] = time.perf_counter() - t0
+    result.info.setdefault("method", method)
     return result
 
 
@@ -139,7 +220,7 @@ def _no_selection(design: Design, *, alpha: float, n_bootstrap: int, seed, force
 
 
 def _els_options(options: dict[str, Any]) -> dict[str, Any]:
-    allowed = {"max_iter", "tol"}
+    allowed = {"max_iter", "tol", "residuals"}
     unknown = set(options) - allowed
     if unknown:
         raise ParameterError(f"unknown option(s) for this method: {', '.join(sorted(unknown))}")

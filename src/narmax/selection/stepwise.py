@@ -1,0 +1,295 @@
+"""Stepwise regression with F_in / F_out (paper Sec. IV.B, Eq. 13 and steps 1–3).
+
+1. Enter the forced terms.
+2. Among the terms not in the model, find the one with the largest
+   F_in = (RSS_p − RSS_{p+1}) / (RSS_{p+1}/(N − p − 1)); if it is at least the critical value
+   F(1 − a_in; 1, N − p − 1), add it; otherwise stop.
+3. Among the non-forced terms in the model, find the one with the smallest
+   F_out = (RSS_{p−1} − RSS_p) / (RSS_p/(N − p)); if it is below F(1 − a_out; 1, N − p), remove it
+   and repeat step 3; then go to step 2.
+
+The critical values satisfy F_out ≤ F_in at every step (a_out ≥ a_in; a smaller ``alpha_out``
+is raised to ``alpha_in`` with a warning, and the F_out threshold is capped at the current F_in
+threshold).  With ``correction="bonferroni"`` (default) both levels are divided by the number of
+candidates open to selection, as for the other methods.
+
+All RSS differences come from the compressed representation of
+:class:`~narmax.selection._fitter.SubsetFitter` (exact inner products, tiny matrices).
+
+Noise terms
+-----------
+The e-regressors of every candidate are built from the ELS prediction errors of the *current*
+model: after every change the model is re-estimated by ELS (warm-started), and the compressed
+candidate matrix is rebuilt from its prediction errors.  Before any term is in the model the
+prediction errors are the output itself, so noise terms effectively compete only once process
+terms have entered.
+
+Cycling guard
+-------------
+Every model visited is remembered; if a change would return to a model seen before — a term
+entering and leaving over and over — the procedure stops at the current model with a
+:class:`~narmax.selection.elimination.SelectionWarning` naming the term.  ``max_steps`` (default
+``4 × candidates``) bounds the number of changes as a last resort.
+
+Options
+-------
+alpha_in, alpha_out : float, default ``alpha``
+correction : {"bonferroni", "none"}, default "bonferroni"
+max_steps : int, optional
+max_iter, tol, residuals
+    ELS options.
+"""
+
+from __future__ import annotations
+
+import warnings
+from typing import Any
+
+import numpy as np
+from scipy import stats
+
+from ..estimation import check_alpha
+from ..regressors import Design
+from ._fitter import SubsetFitter
+from .base import SelectionResult, register_method
+from .elimination import OptionParser, SelectionWarning, fallback_model, finish_result, per_term_level
+from .ttest import t_test_significance
+
+__all__ = ["stepwise_method", "f_thresholds"]
+
+
+def f_thresholds(a_in: float, a_out: float, n: int, p: int) -> tuple[float, float]:
+    """Critical F_in (model of p terms → p + 1) and F_out (p → p − 1), with F_out ≤ F_in.
+
+    Parameters
+    ----------
+    a_in, a_out : float
+        Per-term levels.
+    n : int
+        Rows.
+    p : int
+        Current number of terms.
+
+    Returns
+    -------
+    (float, float)
+    """
+    f_in = float(stats.f.isf(a_in, 1, max(n - p - 1, 1)))
+    f_out = float(stats.f.isf(a_out, 1, max(n - p, 1)))
+    return f_in, min(f_out, f_in)
+
+
+class _State:
+    """Current stepwise model, its ELS fit and the compressed candidate matrix for its errors."""
+
+    def __init__(self, fitter: SubsetFitter, els_kw: dict[str, Any]) -> None:
+        self.fitter = fitter
+        self.els_kw = els_kw
+        self.all = np.arange(fitter.design.p)
+        self.has_noise = bool(fitter.noise_mask.any())
+        self.eps: np.ndarray | None = None
+        self.iterations = 0
+        self.model: list[int] = []
+        self.t = self.b = None
+        self.rho2 = 0.0
+        self._compress(None)
+
+    def _compress(self, eps: np.ndarray | None) -> None:
+        # before any model exists the prediction errors are the output itself
+        e = self.fitter.y if eps is None else eps
+        self.t, self.b, self.rho2, *_ = self.fitter.compressed(self.all, e if self.has_noise else None)
+
+    def set_model(self, model: list[int]) -> None:
+        self.model = sorted(model)
+        if not self.model:
+            self.eps = None
+        else:
+            fit = self.fitter.els(self.model, initial_errors=self.eps, **self.els_kw)
+            self.iterations += fit.iterations
+            self.eps = fit.prediction_errors if self.fitter.noise_mask[self.model].any() else fit.residuals
+        if self.has_noise:
+            self._compress(self.eps)
+
+    def rss_and_basis(self) -> tuple[float, np.ndarray, np.ndarray]:
+        """RSS of the current model, orthonormal basis of its columns, and the residual (compressed)."""
+        a = self.t[:, self.model]
+        if a.shape[1] == 0:
+            q = np.zeros((self.t.shape[0], 0))
+        else:
+            q, _ = np.linalg.qr(a)
+        r = self.b - q @ (q.T @ self.b)
+        return float(r @ r) + self.rho2, q, r
+
+    def f_in(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """F_in of every candidate outside the model (NaN inside or for dependent columns)."""
+        rss, q, r = self.rss_and_basis()
+        w = self.t - q @ (q.T @ self.t)
+        w -= q @ (q.T @ w)
+        nrm2 = np.sum(w * w, axis=0)
+        col2 = np.sum(self.t * self.t, axis=0)
+        out = np.full(self.t.shape[1], np.nan)
+        ok = nrm2 > 1e-20 * np.maximum(col2, np.finfo(float).tiny)
+        ok[self.model] = False
+        g = w.T @ r
+        drss = np.where(ok, g * g / np.where(ok, nrm2, 1.0), 0.0)
+        p = len(self.model)
+        dof = n - p - 1
+        new_rss = np.maximum(rss - drss, np.finfo(float).tiny)
+        out[ok] = drss[ok] / (new_rss[ok] / dof)
+        return out, drss
+
+    def f_out(self, n: int) -> np.ndarray:
+        """F_out of every term in the model (squared t statistic of its coefficient)."""
+        p = len(self.model)
+        if p == 0:
+            return np.zeros(0)
+        a = self.t[:, self.model]
+        q, r = np.linalg.qr(a)
+        coef = np.linalg.solve(r, q.T @ self.b) if p else np.zeros(0)
+        rinv = np.linalg.inv(r)
+        diag = np.sum(rinv * rinv, axis=1)
+        rss, _, _ = self.rss_and_basis()
+        s2 = rss / (n - p)
+        return coef * coef / (diag * s2)
+
+
+@register_method("stepwise")
+def stepwise_method(design: Design, *, alpha: float, n_bootstrap: int, seed, forced, **options) -> SelectionResult:
+    """Stepwise regression (see the module docstring for the options)."""
+    opts = OptionParser("stepwise", options)
+    a_in = check_alpha(opts.get("alpha_in", alpha), "alpha_in")
+    a_out = check_alpha(opts.get("alpha_out", alpha), "alpha_out")
+    correction = opts.get("correction", "bonferroni", choices=("bonferroni", "none"))
+    max_steps = opts.get("max_steps", None)
+    els_kw = opts.els()
+    residual_mode = els_kw.pop("residuals")
+    opts.finish()
+    warn_list: list[str] = []
+    if a_out < a_in:
+        msg = (
+            f"stepwise: alpha_out={a_out:g} < alpha_in={a_in:g} would make F_out > F_in; using alpha_out = alpha_in"
+        )
+        warnings.warn(msg, SelectionWarning, stacklevel=3)
+        warn_list.append(msg)
+        a_out = a_in
+    fitter = SubsetFitter(design, residual_mode)
+    n = fitter.n
+    m = design.p - len(forced)
+    lin = per_term_level(a_in, correction, m)
+    lout = per_term_level(a_out, correction, m)
+    max_steps = 4 * design.p if max_steps is None else int(max_steps)
+    step_kw = dict(els_kw, warn=False)
+    state = _State(fitter, step_kw)
+    forced_set = {int(f) for f in forced}
+    names = fitter.names
+    history: list[dict[str, Any]] = []
+    # step 1: forced terms
+    if forced_set:
+        state.set_model(sorted(forced_set))
+        history.append({"step": 1, "action": "force", "removed": [], "added": [names[c] for c in sorted(forced_set)],
+                        "statistic": None, "statistic_name": "F", "n_terms": len(forced_set),
+                        "els_iterations": state.iterations})
+    seen = {frozenset(state.model)}
+    moves: dict[int, int] = {}
+    stopped = "no candidate reaches F_in"
+    n_steps = 0
+
+    def record(action: str, col: int, fval: float, thresh: float) -> None:
+        history.append(
+            {
+                "step": len(history) + 1,
+                "action": action,
+                "removed": [names[col]] if action == "remove" else [],
+                "added": [names[col]] if action == "add" else [],
+                "statistic": float(fval),
+                "statistic_name": "F_in" if action == "add" else "F_out",
+                "threshold": float(thresh),
+                "n_terms": len(state.model),
+                "els_iterations": state.iterations,
+            }
+        )
+
+    cycling = False
+    while n_steps < max_steps and not cycling:
+        # step 2: inclusion
+        p = len(state.model)
+        if p + 1 >= n:
+            stopped = "no degrees of freedom left"
+            break
+        f_in_crit, _ = f_thresholds(lin, lout, n, p)
+        fin, _ = state.f_in(n)
+        if np.all(np.isnan(fin)):
+            stopped = "no candidate left"
+            break
+        j = int(np.nanargmax(fin))
+        if not fin[j] >= f_in_crit:
+            break
+        new = frozenset([*state.model, j])
+        if new in seen:
+            cycling = True
+            stopped = "cycling"
+            msg = (f"stepwise: term {names[j]!r} entered and left the model repeatedly ({moves.get(j, 0)} moves); "
+                   f"cycling detected, stopped at the current model")
+            warnings.warn(msg, SelectionWarning, stacklevel=3)
+            warn_list.append(msg)
+            break
+        state.set_model([*state.model, j])
+        seen.add(new)
+        moves[j] = moves.get(j, 0) + 1
+        n_steps += 1
+        record("add", j, fin[j], f_in_crit)
+        # step 3: removals
+        while n_steps < max_steps:
+            p = len(state.model)
+            _, f_out_crit = f_thresholds(lin, lout, n, p - 1)
+            fout = state.f_out(n)
+            free = [i for i, c in enumerate(state.model) if c not in forced_set]
+            if not free:
+                break
+            i = min(free, key=lambda k: fout[k])
+            if not fout[i] < f_out_crit:
+                break
+            col = state.model[i]
+            new = frozenset(c for c in state.model if c != col)
+            if new in seen:
+                cycling = True
+                stopped = "cycling"
+                msg = (f"stepwise: term {names[col]!r} entered and left the model repeatedly "
+                       f"({moves.get(col, 0)} moves); cycling detected, stopped at the current model")
+                warnings.warn(msg, SelectionWarning, stacklevel=3)
+                warn_list.append(msg)
+                break
+            state.set_model([c for c in state.model if c != col])
+            seen.add(new)
+            moves[col] = moves.get(col, 0) + 1
+            n_steps += 1
+            record("remove", col, fout[i], f_out_crit)
+    else:
+        if n_steps >= max_steps:
+            stopped = "max_steps"
+            msg = f"stepwise: stopped after max_steps={max_steps} changes"
+            warnings.warn(msg, SelectionWarning, stacklevel=3)
+            warn_list.append(msg)
+    cols = list(state.model)
+    if not cols:
+        cols = fallback_model(fitter, sorted(forced_set), "stepwise", warn_list)
+    fit = fitter.els(cols, initial_errors=state.eps, **els_kw)
+    sig = t_test_significance(fit, lout, alpha)
+    final_fout = state.f_out(n) if cols == state.model else np.full(len(cols), np.nan)
+    sig.extra["F_out"] = final_fout
+    info = {
+        "alpha": alpha,
+        "alpha_in": a_in,
+        "alpha_out": a_out,
+        "correction": correction,
+        "per_term_alpha_in": lin,
+        "per_term_alpha_out": lout,
+        "n_tested": m,
+        "stopped": stopped,
+        "steps": n_steps,
+        "els_iterations": int(fit.iterations),
+        "els_iterations_total": int(state.iterations + fit.iterations),
+        "els_converged": bool(fit.converged),
+        "warnings": warn_list,
+    }
+    return finish_result("stepwise", fitter, fit, sig, history, info)

@@ -1,0 +1,240 @@
+"""``narmax montecarlo``: the paper's Monte-Carlo protocol (Sec. VI) from the command line.
+
+The defaults reproduce the paper: the aeroelastic system, SNR 20, 15, 10, 5 dB, N = 10,000 … 80,000 in steps
+of 10,000, 100 realizations per cell, bootstrap, t-test and stepwise regression at the 95 % level, B = 100,
+the 27-term additive tanh candidate set.  See :mod:`narmax.studies.montecarlo` for the design.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+import click
+
+from ..errors import NarmaxError
+from .montecarlo import DEFAULT_METHODS, MonteCarloConfig
+
+__all__ = ["montecarlo", "parse_int_grid", "parse_snr_grid", "parse_list"]
+
+
+def parse_list(text: str, option: str) -> list[str]:
+    """Comma-separated items of an option value.
+
+    Parameters
+    ----------
+    text : str
+        The option value.
+    option : str
+        Option name for error messages.
+
+    Returns
+    -------
+    list of str
+        Stripped items.
+
+    Raises
+    ------
+    click.ClickException
+        If the list is empty or has an empty item.
+    """
+    items = [t.strip() for t in text.split(",")]
+    if not text.strip() or not items:
+        raise click.ClickException(f"{option} is empty")
+    if any(not t for t in items):
+        raise click.ClickException(f"{option} {text!r} has an empty item")
+    return items
+
+
+def parse_int_grid(text: str, option: str = "--n") -> list[int]:
+    """A grid of positive integers: ``10000,20000`` or ranges ``START:STOP:STEP`` (STOP included).
+
+    Parameters
+    ----------
+    text : str
+        The option value, e.g. ``"10000:80000:10000"`` or ``"500,1000,2000"``.
+    option : str, default "--n"
+        Option name for error messages.
+
+    Returns
+    -------
+    list of int
+        The values in the order given.
+
+    Raises
+    ------
+    click.ClickException
+        On an empty or malformed grid.
+    """
+    out: list[int] = []
+    for item in parse_list(text, option):
+        parts = item.split(":")
+        try:
+            nums = [int(p) for p in parts]
+        except ValueError:
+            raise click.ClickException(f"{option}: {item!r} is not an integer or START:STOP:STEP range") from None
+        if len(nums) == 1:
+            out.append(nums[0])
+        elif len(nums) == 3 and nums[2] > 0 and nums[1] >= nums[0]:
+            out.extend(range(nums[0], nums[1] + 1, nums[2]))
+        else:
+            raise click.ClickException(
+                f"{option}: {item!r} is not a START:STOP:STEP range with STEP > 0 and STOP >= START"
+            )
+    bad = [v for v in out if v < 1]
+    if bad:
+        raise click.ClickException(f"{option}: data lengths must be positive, got {bad[0]}")
+    return out
+
+
+def parse_snr_grid(text: str, option: str = "--snr-db") -> list[float | None]:
+    """A grid of SNR values in dB; ``none`` stands for the system's stated noise level.
+
+    Parameters
+    ----------
+    text : str
+        The option value, e.g. ``"20,15,10,5"``.
+    option : str, default "--snr-db"
+        Option name for error messages.
+
+    Returns
+    -------
+    list of float or None
+        The values in the order given.
+
+    Raises
+    ------
+    click.ClickException
+        On an empty or malformed grid.
+    """
+    out: list[float | None] = []
+    for item in parse_list(text, option):
+        if item.lower() in ("none", "stated"):
+            out.append(None)
+            continue
+        try:
+            value = float(item)
+        except ValueError:
+            raise click.ClickException(f"{option}: {item!r} is not a number of dB (or 'none')") from None
+        if value != value or value in (float("inf"), float("-inf")):
+            raise click.ClickException(f"{option}: {item!r} is not a finite number of dB")
+        out.append(value)
+    return out
+
+
+def _check_output(path: str | None, option: str) -> None:
+    """Fail before the study runs if an output file could not be written."""
+    if not path:
+        return
+    p = Path(path)
+    directory = p.parent if str(p.parent) else Path(".")
+    if p.is_dir():
+        raise click.ClickException(f"{option} {path!r} is a directory")
+    if not directory.is_dir():
+        raise click.ClickException(f"{option} {path!r}: directory {str(directory)!r} does not exist")
+    if not os.access(directory, os.W_OK):
+        raise click.ClickException(f"{option} {path!r}: directory {str(directory)!r} is not writable")
+
+
+def _check_figure_format(path: str) -> None:
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    suffix = Path(path).suffix.lower().lstrip(".")
+    formats = FigureCanvasBase.get_supported_filetypes()
+    if suffix not in formats:
+        raise click.ClickException(
+            f"--plot {path!r}: unknown figure format {suffix!r} (use one of {', '.join(sorted(formats))})"
+        )
+
+
+@click.command(name="montecarlo", context_settings={"help_option_names": ["-h", "--help"]})
+@click.option("--system", default="aeroelastic", show_default=True,
+              help="Known-structure system: aeroelastic, poly-a, poly-b, billings (alias poly-c).")
+@click.option("--snr-db", "snr_text", default=None,
+              help="SNR grid in dB, comma separated; 'none' = stated noise level.  "
+                   "[default: the system's; aeroelastic 20,15,10,5; polynomial systems none]")
+@click.option("--n", "n_text", default=None,
+              help="Data lengths, comma separated or START:STOP:STEP.  "
+                   "[default: the system's; aeroelastic 10000:80000:10000]")
+@click.option("--runs", type=int, default=100, show_default=True, help="Realizations per (SNR, N) cell.")
+@click.option("--methods", "methods_text", default=",".join(DEFAULT_METHODS), show_default=True,
+              help="Structure-detection methods, comma separated (bootstrap, ttest, stepwise, frols, none, ...).")
+@click.option("--alpha", type=float, default=0.05, show_default=True, help="Significance level (0.05 = 95 %).")
+@click.option("--n-bootstrap", type=int, default=100, show_default=True, help="Bootstrap replicates B.")
+@click.option("--candidates", "spec", default=None,
+              help="Candidate-set spec.  [default: the system's; aeroelastic additive:nu=4,nz=4,ne=4,basis=tanh]")
+@click.option("--seed", type=int, default=0, show_default=True, help="Study seed (SeedSequence entropy).")
+@click.option("--jobs", type=int, default=1, show_default=True,
+              help="Worker processes (joblib); -1 = one per CPU.  With --scheduler local: Dask workers.")
+@click.option("--scheduler", default=None,
+              help="Dask distributed: 'local', 'local:N' (LocalCluster), tcp://HOST:PORT or a scheduler JSON file.")
+@click.option("--connect-timeout", type=float, default=8.0, show_default=True,
+              help="Seconds to wait for a remote Dask scheduler.")
+@click.option("--out", "store_path", type=click.Path(dir_okay=False), default=None,
+              help="Result store (SQLite); every finished realization is committed; rerun to resume.")
+@click.option("--max-tasks", type=click.IntRange(min=0), default=None,
+              help="Compute at most this many missing realizations, then summarise (0: summarise the store only).")
+@click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the summary JSON here.")
+@click.option("--csv", "csv_path", type=click.Path(dir_okay=False), help="Write the rates table (CSV) here.")
+@click.option("--terms-csv", "terms_csv_path", type=click.Path(dir_okay=False),
+              help="Write the per-term selection frequencies (CSV) here.")
+@click.option("--plot", "plot_path", type=click.Path(dir_okay=False), help="Write the Fig. 3-style figure here.")
+@click.option("--progress/--no-progress", default=True, show_default=True, help="Progress bar (on a terminal).")
+def montecarlo(system, snr_text, n_text, runs, methods_text, alpha, n_bootstrap, spec, seed, jobs, scheduler,
+               connect_timeout, store_path, max_tasks, json_path, csv_path, terms_csv_path, plot_path,
+               progress) -> None:
+    """The paper's Monte-Carlo protocol (Sec. VI, Fig. 3): exact/over/under rates per method, SNR and N.
+
+    Every realization is simulated once and given to every method.  With --out, each finished realization is
+    stored at once; rerunning the same command resumes, and a store of another configuration is refused.
+    """
+    from ..io import atomic_write_json, atomic_write_text
+    from .montecarlo import format_table, frequencies_csv, plot_rates, rates_csv, run_montecarlo
+
+    for path, option in ((json_path, "--json"), (csv_path, "--csv"), (terms_csv_path, "--terms-csv"),
+                         (plot_path, "--plot")):
+        _check_output(path, option)
+    if plot_path:
+        _check_figure_format(plot_path)
+    snr = parse_snr_grid(snr_text) if snr_text is not None else None
+    ns = parse_int_grid(n_text) if n_text is not None else None
+    methods = parse_list(methods_text, "--methods")
+    if runs < 1:
+        raise click.ClickException(f"--runs must be at least 1, got {runs}")
+    config = MonteCarloConfig(system=system, snr_db=snr, n=ns, runs=runs, methods=methods, alpha=alpha,
+                              n_bootstrap=n_bootstrap, candidates=spec, seed=seed)
+    if store_path is None:
+        click.echo("note: no --out store; an interruption loses every finished realization", err=True)
+    click.echo(
+        f"{config.n_tasks} realizations ({len(config.snr_db)} SNR x {len(config.n)} N x {config.runs} runs), "
+        f"methods {', '.join(config.methods)}, "
+        + (f"Dask scheduler {scheduler}" if scheduler else f"{jobs} job(s)"),
+        err=True,
+    )
+    summary = run_montecarlo(config, jobs=jobs, scheduler=scheduler, store_path=store_path, progress=progress,
+                             max_tasks=max_tasks, connect_timeout=connect_timeout)
+    click.echo(format_table(summary), nl=False)
+    t = summary["timing"]
+    click.echo(
+        f"elapsed {summary['elapsed_s']:.1f} s; {t['tasks_run']} realization(s) computed now; "
+        f"peak worker memory {t['max_peak_rss_mb']:.0f} MB" + (f"; store {store_path}" if store_path else ""),
+        err=True,
+    )
+    try:
+        if json_path:
+            atomic_write_json(json_path, summary)
+        if csv_path:
+            atomic_write_text(csv_path, rates_csv(summary))
+        if terms_csv_path:
+            atomic_write_text(terms_csv_path, frequencies_csv(summary))
+        if plot_path:
+            plot_rates(summary, plot_path)
+    except NarmaxError:
+        raise
+    except (OSError, ValueError) as exc:  # e.g. an unknown figure format
+        raise click.ClickException(f"cannot write the outputs: {exc}") from None
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(montecarlo())

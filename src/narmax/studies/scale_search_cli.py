@@ -1,0 +1,250 @@
+"""``narmax scale-search``: the paper's scaled-tanh search with cross-validation (Sec. VII) on data files.
+
+Registered on the ``narmax`` group in :mod:`narmax.cli`; the work is done by
+:func:`narmax.studies.scale_search.scale_search`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import click
+
+from ..errors import NarmaxError
+
+__all__ = ["scale_search"]
+
+#: Length of the Fig. 5 slice when the sampling rate is unknown (≈ 10 s at the paper's 200 Hz).
+DEFAULT_SLICE_SAMPLES = 2000
+
+
+def _names(text: str | None, what: str) -> list[str]:
+    names = [t.strip() for t in text.split(",")] if text else []
+    if not names or any(not n for n in names):
+        raise click.ClickException(f"{what} names no column (expected NAME[,NAME...])")
+    return names
+
+
+def _scales_or_fail(text: str, option: str) -> tuple[float, ...]:
+    from .scale_search import parse_scales
+
+    try:
+        return parse_scales(text)
+    except NarmaxError as exc:
+        raise click.ClickException(f"{option}: {exc}") from None
+
+
+def _fmt(v: Any, digits: int = 2) -> str:
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return "n/a"
+    return f"{f:.{digits}f}" if math.isfinite(f) else ("diverged" if f < 0 else "inf")
+
+
+def _fit_line(fit: dict[str, Any]) -> str:
+    return (
+        f"VAF free-run {_fmt(fit['free_run_vaf'])} %, one-step {_fmt(fit['one_step_vaf'])} %; "
+        f"NRMSE fit free-run {_fmt(fit['free_run_nrmse_fit'])} %, one-step {_fmt(fit['one_step_nrmse_fit'])} %"
+    )
+
+
+def _write_plots(
+    directory: Path, result: Any, ident: Any, valid: Any, offset: int, select: str, slice_len: float | None
+) -> list[Path]:
+    from .. import plots
+
+    directory.mkdir(parents=True, exist_ok=True)
+    model = result.best_model()
+    written: list[Path] = []
+    written.append(plots.plot_records(ident, directory / "records.png",
+                                      title="identification record (cf. Fig. 4)"))
+    t, label = plots.record_time(valid, start=offset)
+    pred = model.evaluate(valid)
+    zhat = pred.free_run if select == "free_run" else pred.one_step
+    vaf = result.best["validation_fit"][f"{select}_vaf"]
+    length = slice_len if slice_len is not None else (10.0 if valid.fs else float(DEFAULT_SLICE_SAMPLES))
+    length = min(length, float(t[-1] - t[0]))
+    written.append(plots.plot_validation(t, valid.z, zhat, directory / "validation.png", seconds=length, kind=select,
+                                         vaf=vaf, xlabel=label, ylabel=valid.output_column,
+                                         title="cross-validation record (cf. Fig. 5)"))
+    written.append(plots.plot_residual_tests(model.residual_tests(ident), directory / "residuals.png",
+                                             title="residual validity tests, identification record (95 % bands)"))
+    written.append(plots.plot_residual_tests(model.residual_tests(valid), directory / "residuals_validation.png",
+                                             title="residual validity tests, validation record (95 % bands)"))
+    if len(result.grid) > 1:
+        written.append(plots.plot_scale_search(result.frame(), directory / "scale_search.png", select=select,
+                                               best=result.best_scales))
+    return written
+
+
+@click.command("scale-search", context_settings={"help_option_names": ["-h", "--help"]})
+@click.argument("ident", metavar="ID", type=click.Path(dir_okay=False))
+@click.option("--validation", "validation", type=click.Path(dir_okay=False), metavar="VAL",
+              help="Cross-validation data file (same columns as ID).")
+@click.option("--split", type=click.IntRange(min=1), metavar="N",
+              help="Without --validation: identify on the first N samples of ID (after decimation), validate on "
+                   "the rest.")
+@click.option("--input", "inputs", required=True, metavar="COL[,COL...]", help="Input column(s), in order u1, u2, ...")
+@click.option("--output", "output", required=True, metavar="COL", help="Output column.")
+@click.option("--columns", metavar="NAME[,NAME...]",
+              help="Names for all columns of the files (for files without a header line).")
+@click.option("--fs", type=float, metavar="HZ", help="Sampling rate of the files in Hz (before decimation).")
+@click.option("--nu", type=click.IntRange(min=0), default=4, show_default=True, help="Largest input lag.")
+@click.option("--nz", type=click.IntRange(min=0), default=4, show_default=True, help="Largest output lag.")
+@click.option("--ne", type=click.IntRange(min=0), default=4, show_default=True, help="Largest error lag.")
+@click.option("--umin", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Smallest input lag (0: u(n) is a candidate).")
+@click.option("--scales", default="0.1:1.0:0.1", show_default=True, metavar="START:STOP:STEP",
+              help="Tanh scale factors of input, output and error (also a list 0.1,0.3 or one value).")
+@click.option("--su", metavar="SCALES", help="Input scales (overrides --scales).")
+@click.option("--sz", metavar="SCALES", help="Output scales (overrides --scales).")
+@click.option("--se", metavar="SCALES", help="Error scales (overrides --scales).")
+@click.option("--method", default="bootstrap", show_default=True,
+              help="Structure-detection method: bootstrap, ttest, stepwise, frols, frols+bootstrap or none.")
+@click.option("--alpha", type=float, default=0.05, show_default=True, help="Significance level.")
+@click.option("--n-bootstrap", type=click.IntRange(min=1), default=100, show_default=True,
+              help="Bootstrap replicates B.")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Study seed (each scale combination gets its own stream).")
+@click.option("--max-iter", type=click.IntRange(min=1), default=50, show_default=True, help="ELS iteration limit.")
+@click.option("--select", type=click.Choice(["free_run", "one_step"]), default="free_run", show_default=True,
+              help="Which cross-validated VAF picks the winner (free_run: the model reproducing the record from "
+                   "the input alone).")
+@click.option("--max-terms", type=click.IntRange(min=1), metavar="K",
+              help="Parsimony constraint: only models with at most K terms can win.")
+@click.option("--top", type=click.IntRange(min=1), default=10, show_default=True,
+              help="Length of the ranking in BEST.json (and 5 printed).")
+@click.option("--jobs", type=int, default=1, show_default=True, help="Worker processes (-1: one per CPU).")
+@click.option("--scheduler", metavar="ADDR",
+              help="Dask scheduler: local, local:N, tcp://HOST:PORT or a scheduler file.")
+@click.option("--out", "store", type=click.Path(dir_okay=False), metavar="STORE",
+              help="Result store (SQLite); an interrupted search resumes from it.")
+@click.option("--json", "json_path", type=click.Path(dir_okay=False), metavar="BEST.json",
+              help="Write the winner's fit JSON plus scales, select and ranking here.")
+@click.option("--model-out", type=click.Path(dir_okay=False), help="Write the winning model (NarmaxModel.load).")
+@click.option("--plots", "plots_dir", type=click.Path(file_okay=False), metavar="DIR",
+              help="Write the figures (Fig. 4, Fig. 5, residual tests, VAF map) here.")
+@click.option("--slice", "slice_len", type=float, metavar="LEN",
+              help="Length of the Fig. 5 slice: seconds with a known sampling rate, else samples "
+                   f"[default: 10 s or {DEFAULT_SLICE_SAMPLES} samples].")
+@click.option("--decimate", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Anti-aliased decimation factor.")
+@click.option("--remove-mean/--keep-mean", default=False, show_default=True, help="Remove column means first.")
+@click.option("--progress/--no-progress", default=True, show_default=True, help="Progress bar (on a terminal).")
+def scale_search(
+    ident: str,
+    validation: str | None,
+    split: int | None,
+    inputs: str,
+    output: str,
+    columns: str | None,
+    fs: float | None,
+    nu: int,
+    nz: int,
+    ne: int,
+    umin: int,
+    scales: str,
+    su: str | None,
+    sz: str | None,
+    se: str | None,
+    method: str,
+    alpha: float,
+    n_bootstrap: int,
+    seed: int,
+    max_iter: int,
+    select: str,
+    max_terms: int | None,
+    top: int,
+    jobs: int,
+    scheduler: str | None,
+    store: str | None,
+    json_path: str | None,
+    model_out: str | None,
+    plots_dir: str | None,
+    slice_len: float | None,
+    decimate: int,
+    remove_mean: bool,
+    progress: bool,
+) -> None:
+    """Scaled-tanh structure detection with cross-validation over a grid of scale factors (paper Sec. VII).
+
+    For every combination of the tanh scales of input, output and error (default 10 x 10 x 10 = 1,000),
+    detect the structure of the additive candidate set on ID and measure the cross-validated percent fit on
+    VAL (or on the part of ID after --split).  The model with the highest validation VAF (--select) wins.
+    ID and VAL are CSV, MAT or Parquet files.
+    """
+    from ..io import load_record, split_record
+    from .scale_search import scale_search as run_search
+
+    t0 = time.perf_counter()
+    if validation and split is not None:
+        raise click.ClickException("give either --validation or --split, not both")
+    if not validation and split is None:
+        raise click.ClickException("give --validation VAL or --split N (cross-validation data is required)")
+    if jobs == 0 or jobs < -1:
+        raise click.ClickException(f"--jobs must be a positive integer or -1 (all CPUs), got {jobs}")
+    if slice_len is not None and not (math.isfinite(slice_len) and slice_len > 0):
+        raise click.ClickException(f"--slice must be a positive number, got {slice_len:g}")
+    cols = _names(inputs, "--input")
+    names = _names(columns, "--columns") if columns is not None else None
+    own = {"su": su, "sz": sz, "se": se}
+    axes = {k: _scales_or_fail(v or scales, f"--{k}" if v else "--scales") for k, v in own.items()}
+
+    kw: dict[str, Any] = {"decimate": decimate, "remove_mean": remove_mean, "columns": names, "fs": fs}
+    record = load_record(ident, cols, output, **kw)
+    offset = 0
+    if split is not None:
+        if split >= record.n_samples:
+            raise click.ClickException(f"--split {split} leaves no validation samples ({ident} has "
+                                       f"{record.n_samples} samples after decimation)")
+        record, val = split_record(record, split)
+        offset = split
+    else:
+        val = load_record(validation, cols, output, **kw)
+
+    n_models = len(axes["su"]) * (len(axes["sz"]) if nz else 1) * (len(axes["se"]) if ne else 1)
+    n_cand = 1 + 2 * (record.n_inputs * (nu - umin + 1) + nz + ne) if umin <= nu else 0
+    click.echo(f"scale search: {n_models} models of {n_cand} candidates, method {method}, "
+               f"identification {record.n_samples} samples, validation {val.n_samples} samples", err=True)
+    result = run_search(
+        record, val, nu=nu, nz=nz, ne=ne, umin=umin, su=axes["su"], sz=axes["sz"], se=axes["se"], method=method,
+        select=select, max_terms=max_terms, alpha=alpha, n_bootstrap=n_bootstrap, seed=seed, max_iter=max_iter, jobs=jobs,
+        scheduler=scheduler, store=store, progress=progress,
+    )
+    best = result.best
+    model = result.best_model()
+    s = best["scales"]
+    click.echo(f"{len(result.grid)} models, {result.n_failed} failed, {result.n_computed} computed now, "
+               f"{result.elapsed_s:.1f} s")
+    click.echo(f"winner (highest validation {select.replace('_', '-')} VAF): su={s['u']:g} sz={s['z']:g} "
+               f"se={s['e']:g}, {best['n_terms']} terms")
+    click.echo(model.equation())
+    click.echo(model.summary())
+    click.echo("identification: " + _fit_line(best["fit"]))
+    click.echo("validation:     " + _fit_line(best["validation_fit"]))
+    for w in best.get("warnings", []):
+        click.echo(f"warning: {w}", err=True)
+    header = ["rank", "su", "sz", "se", "terms", "val free-run VAF", "val one-step VAF"]
+    click.echo(" ".join(f"{h:>{w}}" for h, w in zip(header, (4, 5, 5, 5, 5, 17, 17), strict=True)))
+    for entry in result.ranking(min(5, top)):
+        sc = entry["scales"]
+        click.echo(f"{entry['rank']:>4} {sc['u']:>5g} {sc['z']:>5g} {sc['e']:>5g} {entry['n_terms']:>5} "
+                   f"{_fmt(entry['validation_free_run_vaf'], 3):>17} {_fmt(entry['validation_one_step_vaf'], 3):>17}")
+
+    payload = result.best_json(top)
+    params = click.get_current_context().params
+    payload["search"]["options"] = {k: v for k, v in params.items() if v is not None}
+    payload["search"]["total_elapsed_s"] = time.perf_counter() - t0
+    if json_path:
+        from ..io import atomic_write_json
+
+        atomic_write_json(json_path, payload)
+    if model_out:
+        model.save(model_out)
+    if plots_dir:
+        for p in _write_plots(Path(plots_dir), result, record, val, offset, select, slice_len):
+            click.echo(f"wrote {p}", err=True)
