@@ -101,7 +101,17 @@ class Record:
 
 
 def as_records(data: Record | Sequence[Record] | tuple[np.ndarray, np.ndarray]) -> list[Record]:
-    """Normalise a record, a list of records or a ``(u, z)`` pair to a non-empty list of records."""
+    """Normalise a record, a list of records or a ``(u, z)`` pair to a non-empty list of records.
+
+    Parameters
+    ----------
+    data : Record, sequence of Record, or (u, z) tuple
+        The data; all records must have the same number of inputs and sampling rate.
+
+    Returns
+    -------
+    list of Record
+    """
     if isinstance(data, Record):
         return [data]
     if isinstance(data, tuple) and len(data) == 2 and not isinstance(data[0], Record):

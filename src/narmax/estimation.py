@@ -202,7 +202,23 @@ class ParameterStats:
 
 
 def parameter_stats(theta: np.ndarray, cov: np.ndarray, dof: int, alpha: float = 0.05) -> ParameterStats:
-    """t statistics, p values and (1 − α) confidence intervals from θ and its covariance."""
+    """t statistics, p values and (1 − α) confidence intervals from θ and its covariance.
+
+    Parameters
+    ----------
+    theta : ndarray, shape (p,)
+        Estimates.
+    cov : ndarray, shape (p, p)
+        Their covariance P̂.
+    dof : int
+        Residual degrees of freedom N − p of the t distribution.
+    alpha : float, default 0.05
+        Level of the intervals.
+
+    Returns
+    -------
+    ParameterStats
+    """
     alpha = check_alpha(alpha)
     se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     with np.errstate(divide="ignore", invalid="ignore"):

@@ -260,7 +260,23 @@ def fit_result_dict(
     *,
     elapsed_s: float | None = None,
 ) -> dict[str, Any]:
-    """The ``narmax fit`` JSON (contract §4) of a fitted estimator."""
+    """The ``narmax fit`` JSON (contract §4) of a fitted estimator.
+
+    Parameters
+    ----------
+    est : NarmaxRegressor
+        A fitted estimator.
+    records : list of Record
+        The identification records (for the ``fit`` figures).
+    validation : list of Record, optional
+        Validation records (for ``validation_fit``).
+    elapsed_s : float, optional
+        Wall time to report (default the estimator's own fit time).
+
+    Returns
+    -------
+    dict
+    """
     model = est._check_fitted()
     sel = est.selection_
     out: dict[str, Any] = {

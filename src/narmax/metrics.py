@@ -26,7 +26,15 @@ def _valid(z: np.ndarray, zhat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def vaf(z: np.ndarray, zhat: np.ndarray) -> float:
-    """Variance accounted for, in percent: 100·(1 − var(z − ẑ)/var(z)).  −inf for a diverged prediction."""
+    """Variance accounted for, in percent: 100·(1 − var(z − ẑ)/var(z)).  −inf for a diverged prediction.
+
+    Parameters
+    ----------
+    z : ndarray
+        Measured output.
+    zhat : ndarray
+        Predicted output (NaN samples are ignored).
+    """
     z, zhat = _valid(z, zhat)
     if not np.all(np.isfinite(zhat)):
         return float("-inf")
@@ -34,7 +42,15 @@ def vaf(z: np.ndarray, zhat: np.ndarray) -> float:
 
 
 def nrmse_fit(z: np.ndarray, zhat: np.ndarray) -> float:
-    """NRMSE fit in percent (MATLAB ``compare``): 100·(1 − ‖z − ẑ‖/‖z − mean(z)‖)."""
+    """NRMSE fit in percent (MATLAB ``compare``): 100·(1 − ‖z − ẑ‖/‖z − mean(z)‖).
+
+    Parameters
+    ----------
+    z : ndarray
+        Measured output.
+    zhat : ndarray
+        Predicted output (NaN samples are ignored).
+    """
     z, zhat = _valid(z, zhat)
     if not np.all(np.isfinite(zhat)):
         return float("-inf")
@@ -100,6 +116,21 @@ def correlation_tests(
 
     φ_εε(τ) = δ(τ), φ_uε(τ) = 0, φ_u²'ε(τ) = 0, φ_u²'ε²(τ) = 0 and φ_ε(εu)(τ) = 0 (τ ≥ 0) for a
     valid model, where u²' = u² − mean(u²).  The band is ±z(1 − (1 − confidence)/2)/√N.
+
+    Parameters
+    ----------
+    residuals : ndarray
+        One-step prediction errors ε (non-finite samples are dropped).
+    u : ndarray
+        Input (the first column is used for several inputs).
+    max_lag : int, default 20
+        Largest lag τ.
+    confidence : float, default 0.95
+        Level of the band.
+
+    Returns
+    -------
+    list of CorrelationTest
     """
     eps = np.asarray(residuals, float)
     ok = np.isfinite(eps)

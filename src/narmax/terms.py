@@ -372,7 +372,17 @@ class Term:
 
 
 def parse_terms(texts: Iterable[str | Term]) -> list[Term]:
-    """Parse several terms; raises :class:`~narmax.errors.DuplicateTermError` on repeats."""
+    """Parse several terms; raises :class:`~narmax.errors.DuplicateTermError` on repeats.
+
+    Parameters
+    ----------
+    texts : iterable of str or Term
+        Term texts (or terms, passed through).
+
+    Returns
+    -------
+    list of Term
+    """
     from .errors import DuplicateTermError
 
     out: list[Term] = []
