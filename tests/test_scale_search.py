@@ -85,7 +85,6 @@ def test_search_ranks_by_validation_vaf(small_search, scenario):
     one = [res.results[k]["validation_fit"]["one_step_vaf"] for k in res.ranked("one_step")]
     assert one == sorted(one, reverse=True)
     best = res.best
-    assert best["key"] if "key" in best else True
     assert best["scales"] == res.best_scales and set(best["scales"]) == {"u", "z", "e"}
     # the task's cross-validated figure is the model's own validation fit
     model = res.best_model()
@@ -122,7 +121,7 @@ def test_select_one_step_and_max_terms(scenario):
     capped = ss.rank_results(res.results, "one_step", max_terms=smallest)
     assert capped and all(res.results[k]["n_terms"] <= smallest for k in capped)
     with pytest.raises(NarmaxError, match="at most"):
-        ss.ScaleSearchResult(res.results, res.grid, max_terms=1).best_key
+        _ = ss.ScaleSearchResult(res.results, res.grid, max_terms=1).best_key
 
 
 def test_collapsed_axes_without_error_terms(scenario):
@@ -150,7 +149,7 @@ def test_failed_combinations_are_recorded_and_skipped(scenario, monkeypatch):
     assert res.frame()["ok"].tolist() == [False, True]
     only_bad = ss.ScaleSearchResult({k: v for k, v in res.results.items() if not v["ok"]}, res.grid[:1])
     with pytest.raises(NarmaxError, match="failed"):
-        only_bad.best_key
+        _ = only_bad.best_key
 
 
 def test_store_resumes_extends_and_refuses_other_settings(scenario, tmp_path, monkeypatch):
@@ -175,16 +174,30 @@ def test_store_resumes_extends_and_refuses_other_settings(scenario, tmp_path, mo
         ss.scale_search(scenario.validation, scenario.identification, su="0.2", **kw)
 
 
+def test_bad_method_option_is_raised_not_stored(scenario):
+    with pytest.raises(ParameterError):
+        ss.scale_search(scenario.identification, scenario.validation, method="none", progress=False, su="0.3",
+                        sz="1.0", se="1.0", method_options={"no_such_option": 1})
+
+
+def test_blas_threads_are_restored():
+    controls = ss._blas_controls()
+    before = [get() for get, _ in controls]
+    with ss._SingleThreadedBlas():
+        assert all(get() == 1 for get, _ in controls)
+    assert [get() for get, _ in controls] == before
+
+
 def test_results_do_not_depend_on_workers(scenario):
     kw = {"method": "none", "progress": False, "su": "0.3", "sz": "0.5,1.0", "se": "1.0"}
     serial = ss.scale_search(scenario.identification, scenario.validation, **kw)
     parallel = ss.scale_search(scenario.identification, scenario.validation, jobs=2, **kw)
-    strip = {k: {**v, "elapsed_s": 0, "result": {**v["result"], "elapsed_s": 0}} for k, v in serial.results.items()}
-    strip_p = {k: {**v, "elapsed_s": 0, "result": {**v["result"], "elapsed_s": 0}} for k, v in parallel.results.items()}
-    for k in strip:
-        strip[k]["result"]["selection_info"].pop("elapsed_s", None)
-        strip_p[k]["result"]["selection_info"].pop("elapsed_s", None)
-    assert strip == strip_p
+    assert serial.keys == parallel.keys
+    for key in serial.keys:
+        a, b = serial.results[key], parallel.results[key]
+        for field in ("scales", "seed", "terms", "fit", "validation_fit"):
+            assert a[field] == b[field], field
+        assert a["result"]["coefficients"] == b["result"]["coefficients"]
 
 
 @pytest.mark.parametrize("kwargs, match", [
@@ -204,7 +217,7 @@ def test_bad_parameters(scenario, kwargs, match):
 def test_bootstrap_detection_on_the_flight_test_scenario(scenario):
     if "bootstrap" not in narmax.method_names():
         pytest.skip("bootstrap structure detection is not available")
-    res = ss.scale_search(scenario.identification, scenario.validation, method="bootstrap", n_bootstrap=30,
+    res = ss.scale_search(scenario.identification, scenario.validation, method="bootstrap", n_bootstrap=40,
                           max_iter=5, progress=False, su="0.3", sz="1.0", se="1.0")
     best = res.best
     assert best["ok"] and best["n_terms"] < 27

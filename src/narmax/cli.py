@@ -166,9 +166,6 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
-
 
 from .studies.montecarlo_cli import montecarlo as _montecarlo_command  # noqa: E402
 
@@ -177,3 +174,7 @@ cli.add_command(_montecarlo_command)
 from .studies.scale_search_cli import scale_search as _scale_search_command  # noqa: E402
 
 cli.add_command(_scale_search_command)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

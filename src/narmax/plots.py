@@ -506,6 +506,7 @@ def plot_scale_search(
     select: str = "free_run",
     best: Mapping[str, float] | None = None,
     floor: float | None = None,
+    collapsed: Sequence[str] = (),
     dpi: int = 130,
 ) -> Path:
     """Validation VAF over the scale grid: one map over (ν_u, ν_z) per error scale ν_e.
@@ -521,8 +522,10 @@ def plot_scale_search(
     best : mapping, optional
         Scales ``{u, z, e}`` of the winner, marked with a star.
     floor : float, optional
-        Lower end of the colour scale (default: the 10th percentile, so that a few diverged models
-        do not wash out the map).
+        Lower end of the colour scale (default: the 10th percentile, but at most 20 points below the
+        best, so that a few diverged models do not wash out the map; lower values are clipped).
+    collapsed : sequence of str, default ()
+        Axes (``"z"``, ``"e"``) that had no terms in the candidate set; they are labelled as such.
     dpi : int, default 130
         Resolution of raster formats.
 
@@ -541,7 +544,7 @@ def plot_scale_search(
     if finite.empty:
         raise DataError("no finite validation VAF to plot")
     hi = float(finite.max())
-    lo = float(np.percentile(finite, 10)) if floor is None else float(floor)
+    lo = max(float(np.percentile(finite, 10)), hi - 20.0) if floor is None else float(floor)
     lo = min(lo, hi - 1e-9)
     e_values = sorted(data["se"].unique())
     n = len(e_values)
@@ -565,14 +568,15 @@ def plot_scale_search(
         step_z = max(1, len(zs) // 5)
         ax.set_xticks(range(0, len(us), step_u), [f"{x:g}" for x in us[::step_u]])
         ax.set_yticks(range(0, len(zs), step_z), [f"{x:g}" for x in zs[::step_z]])
-        ax.set_title(rf"$\nu_e$ = {e:g}", fontsize="medium")
+        ax.set_title("no error terms" if "e" in collapsed else rf"$\nu_e$ = {e:g}", fontsize="medium")
         ax.set_xlabel(r"$\nu_u$")
-        ax.set_ylabel(r"$\nu_z$")
+        ax.set_ylabel("no output terms" if "z" in collapsed else r"$\nu_z$")
         if best is not None and math.isclose(float(best["e"]), float(e)):
             ax.plot(us.index(best["u"]), zs.index(best["z"]), marker="*", ms=14, color="tab:red", mec="white")
     for ax in axes[n:]:
         ax.set_visible(False)
     if image is not None:
         fig.colorbar(image, ax=list(axes[:n]), label=f"validation {select.replace('_', '-')} VAF (%)", shrink=0.9)
-    fig.suptitle("scaled-tanh search: cross-validated percent fit per scale combination")
+    fig.suptitle("scaled-tanh search:\ncross-validated percent fit per scale combination" if cols < 3 else
+                 "scaled-tanh search: cross-validated percent fit per scale combination", fontsize="medium")
     return _save(fig, path, dpi)

@@ -73,7 +73,7 @@ import numpy as np
 
 from ..candidates import additive_candidates
 from ..data import Record, as_records
-from ..errors import NarmaxError, ParameterError
+from ..errors import NarmaxError, ParameterError, SpecError
 from ..model import NarmaxModel
 from .runner import TaskSeed, run_tasks
 from .store import ResultStore
@@ -308,6 +308,77 @@ def combination_seed(seed: int, scales: Sequence[float]) -> int:
 # one task
 # ----------------------------------------------------------------------------------------------------------
 
+_BLAS_CONTROLS: list[tuple[Any, Any]] | None = None
+
+
+def _blas_controls() -> list[tuple[Any, Any]]:
+    """``(get, set)`` thread-count functions of every OpenBLAS loaded in this process (Linux; else none)."""
+    global _BLAS_CONTROLS
+    if _BLAS_CONTROLS is not None:
+        return _BLAS_CONTROLS
+    import ctypes
+
+    controls: list[tuple[Any, Any]] = []
+    try:
+        with open("/proc/self/maps", encoding="utf-8", errors="replace") as f:
+            paths = sorted({line.split()[-1] for line in f if "openblas" in line.lower() and ".so" in line})
+    except OSError:
+        paths = []
+    for path in paths:
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for suffix in ("64_", "", "_64_", "_"):
+            get = getattr(lib, f"scipy_openblas_get_num_threads{suffix}", None) or getattr(
+                lib, f"openblas_get_num_threads{suffix}", None
+            )
+            put = getattr(lib, f"scipy_openblas_set_num_threads{suffix}", None) or getattr(
+                lib, f"openblas_set_num_threads{suffix}", None
+            )
+            if get is not None and put is not None:
+                get.restype = ctypes.c_int
+                put.argtypes = [ctypes.c_int]
+                controls.append((get, put))
+                break
+    _BLAS_CONTROLS = controls
+    return controls
+
+
+class _SingleThreadedBlas:
+    """Run BLAS/LAPACK single-threaded inside the block and restore the previous setting after.
+
+    One small least-squares problem per task gains nothing from BLAS threads, and on a busy machine
+    (or with one task per core) multi-threaded OpenBLAS spins and is many times slower.  Uses
+    ``threadpoolctl`` when installed, else the OpenBLAS thread functions through ctypes (Linux).
+    """
+
+    def __enter__(self) -> _SingleThreadedBlas:
+        self._ctx = None
+        self._saved: list[tuple[Any, int]] = []
+        try:
+            from threadpoolctl import threadpool_limits
+        except ImportError:
+            for get, put in _blas_controls():
+                try:
+                    self._saved.append((put, int(get())))
+                    put(1)
+                except Exception:  # noqa: BLE001 - best effort only
+                    continue
+        else:
+            self._ctx = threadpool_limits(1, user_api="blas")
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._ctx is not None:
+            self._ctx.unregister()
+        for put, n in self._saved:
+            try:
+                put(n)
+            except Exception:  # noqa: BLE001 - best effort only
+                pass
+
+
 
 def _vaf_of(result: Mapping[str, Any], select: str) -> float:
     v = (result.get("validation_fit") or {}).get(f"{select}_vaf")
@@ -334,11 +405,13 @@ def run_combination(task: Mapping[str, Any]) -> dict[str, Any]:
         ``scales`` ``{u, z, e}``, ``spec``, ``seed``, ``ok``; when ``ok``: ``n_terms``, ``terms``,
         ``fit`` and ``validation_fit`` (VAF and NRMSE fit, one-step and free-run), ``warnings`` and
         ``result`` — the complete fit JSON of contract §4 (with ``validation_fit``); otherwise
-        ``error`` (one line).  ``elapsed_s`` in both cases.
+        ``error`` (one line).  ``elapsed_s`` (wall) and ``cpu_s`` (CPU time of this process) in both
+        cases.
     """
     from ..estimator import NarmaxRegressor, fit_result_dict
 
     t0 = time.perf_counter()
+    c0 = time.process_time()
     su, sz, se = (float(s) for s in task["scales"])
     out: dict[str, Any] = {
         "scales": {"u": su, "z": sz, "e": se},
@@ -357,15 +430,18 @@ def run_combination(task: Mapping[str, Any]) -> dict[str, Any]:
         tol=task["tol"],
         method_options=dict(task.get("method_options") or {}) or None,
     )
-    with warnings.catch_warnings(record=True) as caught:
+    with warnings.catch_warnings(record=True) as caught, _SingleThreadedBlas():
         warnings.simplefilter("always")
         try:
             with np.errstate(all="ignore"):
                 est.fit(ident)
                 result = fit_result_dict(est, ident, valid)
+        except (ParameterError, SpecError):
+            raise  # a bad setting fails every combination: report it once, do not store it
         except (NarmaxError, np.linalg.LinAlgError, FloatingPointError) as exc:
             message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-            out.update(ok=False, error=f"{type(exc).__name__}: {message}", elapsed_s=time.perf_counter() - t0)
+            out.update(ok=False, error=f"{type(exc).__name__}: {message}", elapsed_s=time.perf_counter() - t0,
+                       cpu_s=time.process_time() - c0)
             return out
     messages = sorted({str(w.message) for w in caught})
     elapsed = time.perf_counter() - t0
@@ -380,6 +456,7 @@ def run_combination(task: Mapping[str, Any]) -> dict[str, Any]:
         warnings=messages,
         result=result,
         elapsed_s=elapsed,
+        cpu_s=time.process_time() - c0,
     )
     return out
 
@@ -487,6 +564,11 @@ class ScaleSearchResult:
         return [scale_key(s) for s in self.grid]
 
     @property
+    def collapsed(self) -> list[str]:
+        """Scale axes that change nothing (``"z"`` without output terms, ``"e"`` without error terms)."""
+        return [axis for axis, lag in (("z", "nz"), ("e", "ne")) if self.config.get(lag) == 0]
+
+    @property
     def n_failed(self) -> int:
         """Number of combinations whose estimation failed."""
         return sum(1 for r in self.results.values() if not r.get("ok"))
@@ -572,7 +654,7 @@ class ScaleSearchResult:
         keys = self.ranked(select)[: int(top)]
         return [_ranking_entry(i + 1, k, self.results[k]) for i, k in enumerate(keys)]
 
-    def frame(self):
+    def frame(self) -> Any:
         """All combinations as a table.
 
         Returns
@@ -618,6 +700,7 @@ class ScaleSearchResult:
             and ``search`` (grid axes, counts, settings, wall time).
         """
         out = dict(self.best["result"])
+        out["equation_latex"] = self.best_model().equation(latex=True)
         out["scales"] = self.best_scales
         out["select"] = self.select
         out["max_terms"] = self.max_terms
@@ -629,6 +712,7 @@ class ScaleSearchResult:
             "n_failed": self.n_failed,
             "n_computed": self.n_computed,
             "grid": {"u": axes[0], "z": axes[1], "e": axes[2]},
+            "collapsed": self.collapsed,
             "nu": self.config.get("nu"),
             "nz": self.config.get("nz"),
             "ne": self.config.get("ne"),

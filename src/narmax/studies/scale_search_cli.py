@@ -77,7 +77,7 @@ def _write_plots(
                                              title="residual validity tests, validation record (95 % bands)"))
     if len(result.grid) > 1:
         written.append(plots.plot_scale_search(result.frame(), directory / "scale_search.png", select=select,
-                                               best=result.best_scales))
+                                               best=result.best_scales, collapsed=result.collapsed))
     return written
 
 
@@ -212,16 +212,18 @@ def scale_search(
                f"identification {record.n_samples} samples, validation {val.n_samples} samples", err=True)
     result = run_search(
         record, val, nu=nu, nz=nz, ne=ne, umin=umin, su=axes["su"], sz=axes["sz"], se=axes["se"], method=method,
-        select=select, max_terms=max_terms, alpha=alpha, n_bootstrap=n_bootstrap, seed=seed, max_iter=max_iter, jobs=jobs,
-        scheduler=scheduler, store=store, progress=progress,
+        select=select, max_terms=max_terms, alpha=alpha, n_bootstrap=n_bootstrap, seed=seed, max_iter=max_iter,
+        jobs=jobs, scheduler=scheduler, store=store, progress=progress,
     )
     best = result.best
     model = result.best_model()
     s = best["scales"]
     click.echo(f"{len(result.grid)} models, {result.n_failed} failed, {result.n_computed} computed now, "
                f"{result.elapsed_s:.1f} s")
-    click.echo(f"winner (highest validation {select.replace('_', '-')} VAF): su={s['u']:g} sz={s['z']:g} "
-               f"se={s['e']:g}, {best['n_terms']} terms")
+    shown = {k: ("-" if k in result.collapsed else f"{v:g}") for k, v in s.items()}
+    click.echo(f"winner (highest validation {select.replace('_', '-')} VAF"
+               + (f", at most {max_terms} terms" if max_terms else "")
+               + f"): su={shown['u']} sz={shown['z']} se={shown['e']}, {best['n_terms']} terms")
     click.echo(model.equation())
     click.echo(model.summary())
     click.echo("identification: " + _fit_line(best["fit"]))
@@ -231,8 +233,8 @@ def scale_search(
     header = ["rank", "su", "sz", "se", "terms", "val free-run VAF", "val one-step VAF"]
     click.echo(" ".join(f"{h:>{w}}" for h, w in zip(header, (4, 5, 5, 5, 5, 17, 17), strict=True)))
     for entry in result.ranking(min(5, top)):
-        sc = entry["scales"]
-        click.echo(f"{entry['rank']:>4} {sc['u']:>5g} {sc['z']:>5g} {sc['e']:>5g} {entry['n_terms']:>5} "
+        sc = {k: ("-" if k in result.collapsed else f"{v:g}") for k, v in entry["scales"].items()}
+        click.echo(f"{entry['rank']:>4} {sc['u']:>5} {sc['z']:>5} {sc['e']:>5} {entry['n_terms']:>5} "
                    f"{_fmt(entry['validation_free_run_vaf'], 3):>17} {_fmt(entry['validation_one_step_vaf'], 3):>17}")
 
     payload = result.best_json(top)
