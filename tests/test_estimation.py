@@ -127,18 +127,15 @@ def test_multi_record_rows_never_cross_boundaries():
 
 def test_pem_refinement_recovers_aeroelastic_truth_where_els_oscillates():
     """Output noise on a lightly damped system breaks the SPR condition ELS needs; Gauss-Newton PEM does not."""
-    import warnings
-
     from narmax.systems.aeroelastic import paper_preset
 
     system = paper_preset()
     sim = system.simulate(10000, snr_db=20.0, seed=3)
     truth = system.narmax_truth()
     design = Design(parse_terms(truth.terms), sim.to_record())
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        els = extended_least_squares(design, max_iter=30)
-    assert not els.converged
+    with pytest.warns(UserWarning, match="stalled"):
+        els = extended_least_squares(design, max_iter=100)
+    assert not els.converged and els.iterations < 40  # stopped on stagnation, not at the limit
     pem = extended_least_squares(design, refine="pem")
     assert pem.refinement == "pem" and pem.converged and pem.excluded_rows > 0
     z = (pem.theta - truth.coefficients) / np.sqrt(np.diag(pem.covariance()))

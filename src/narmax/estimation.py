@@ -297,6 +297,7 @@ def extended_least_squares(
     residuals: str = "regression",
     refine: str = "none",
     auto_switch: int = 10,
+    stall_window: int = 8,
 ) -> ELSResult:
     """Extended least squares (Sec. III): iterate prediction errors → noise regressors → refit.
 
@@ -330,6 +331,10 @@ def extended_least_squares(
         default is plain ELS, the paper's estimator; see docs/estimation.md for when to refine.
     auto_switch : int, default 10
         ELS iterations before ``refine="auto"`` gives up on plain ELS.
+    stall_window : int, default 8
+        Stop early (not converged) when the smallest relative change of the last ``stall_window``
+        iterations is no smaller than half the smallest change before them: the iteration is
+        oscillating, not converging, and more iterations only cost time (0 disables the test).
 
     Returns
     -------
@@ -364,6 +369,7 @@ def extended_least_squares(
     limit = 1e6 * max(float(y @ y), np.finfo(float).tiny)
     changes: list[float] = []
     converged = False
+    stalled = False
     els_limit = min(max_iter, auto_switch) if refine == "auto" else max_iter
     fit = None
     for it in range(1, els_limit + 1):
@@ -385,6 +391,9 @@ def extended_least_squares(
         if change < tol:
             converged = True
             break
+        if _stagnated(changes, stall_window):
+            stalled = True
+            break
     if refine == "pem" or (refine == "auto" and not converged):
         try:
             return _refine(design, cols, fit.theta, it, changes, max_iter, tol, warn, limit)
@@ -396,8 +405,9 @@ def extended_least_squares(
             if not np.isfinite(float(eps @ eps)):
                 raise
     if not converged and warn:
+        why = f"stalled after {it} iterations" if stalled else f"did not converge in {max_iter} iterations"
         warnings.warn(
-            f"extended least squares did not converge in {max_iter} iterations "
+            f"extended least squares {why} "
             f"(last relative residual change {changes[-1]:.2e} >= tol {tol:g})",
             ConvergenceWarning,
             stacklevel=2,
@@ -415,6 +425,13 @@ def _recursive_errors(design: Design, cols: np.ndarray, theta: np.ndarray) -> np
         _, eps = one_step_record(terms, theta, r, design.max_lag)
         out.append(eps[design.max_lag :])
     return np.concatenate(out)
+
+
+def _stagnated(changes: list[float], window: int) -> bool:
+    """True when the last ``window`` relative changes made no real progress on the ones before."""
+    if window <= 0 or len(changes) < 2 * window:
+        return False
+    return min(changes[-window:]) >= 0.5 * min(changes[:-window])
 
 
 def _refine(design, cols, theta0, els_iterations, changes, max_iter, tol, warn, limit) -> ELSResult:
