@@ -6,7 +6,14 @@ Importing this package registers the built-in methods: ``bootstrap`` (default), 
 
 from . import bootstrap, frols, stepwise, ttest  # noqa: F401  (register the methods)
 from ._fitter import SubsetFit, SubsetFitter
-from .base import SelectionResult, method_names, register_method, resolve_forced, select_structure, t_intervals
+from .base import (
+    SelectionResult,
+    method_names,
+    register_method,
+    resolve_forced,
+    select_structure,
+    t_intervals,
+)
 from .elimination import SelectionWarning
 
 __all__ = [

@@ -27,14 +27,18 @@ and small triangular solves (see :mod:`narmax.selection.bootstrap`).
 from __future__ import annotations
 
 import warnings
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 import scipy.linalg
+from scipy.linalg.lapack import dgeqrf as _dgeqrf
 
 from ..errors import ELSDivergenceError, ParameterError, RankDeficientError
 from ..estimation import ConvergenceWarning, ELSResult, LSFit
-from ..regressors import Design
+from ..regressors import Design, _term_column, record_signals
+from ._threads import worker_count
 
 __all__ = ["SubsetFitter", "SubsetFit"]
 
@@ -57,9 +61,16 @@ class SubsetFit:
     dof : int
     qa, ra, pa : ndarray
         Pivoted QR of the compressed regressor block: ``T[:, pa] = qa @ ra``.
-    w, rw : ndarray or None
-        Noise columns projected out of ``span(Q₀)`` (``n_rows × kₑ``) and the triangular factor of
-        ``[w | y⊥]``; ``None`` without noise columns.
+    xe, c, rw : ndarray or None
+        Noise columns (``n_rows × kₑ``), their coordinates ``Q₀ᵀxe`` and the triangular factor of
+        ``[W | y⊥]`` with ``W = xe − Q₀c``; ``None`` without noise columns.
+    w : ndarray or None
+        ``W`` itself when it had to be re-orthogonalised (otherwise recomputed on demand).
+    t, t_cols, b, rho2 : compressed problem (coordinates of the design columns ``t_cols`` ⊇
+        ``cols``, of the target, and the target's squared norm outside them).
+    xe_cols : ndarray of int or None
+        Design column of each column of ``xe`` (a superset of the fit's noise columns after a
+        :meth:`SubsetFitter.refit`).
     eps_in : ndarray or None
         Prediction errors the noise columns were built from.
     errors : ndarray or None
@@ -77,8 +88,15 @@ class SubsetFit:
     qa: np.ndarray
     ra: np.ndarray
     pa: np.ndarray
-    w: np.ndarray | None = None
+    xe: np.ndarray | None = None
+    c: np.ndarray | None = None
     rw: np.ndarray | None = None
+    w: np.ndarray | None = None
+    t: np.ndarray | None = None
+    b: np.ndarray | None = None
+    rho2: float = 0.0
+    t_cols: np.ndarray | None = None
+    xe_cols: np.ndarray | None = None
     eps_in: np.ndarray | None = None
     errors: np.ndarray | None = None
     iterations: int = 0
@@ -162,8 +180,6 @@ class SubsetFitter:
         self.qy += c2
         self.yperp = yperp
         self.yy = float(self.y @ self.y)
-        self.col_norms = np.zeros(design.p)
-        self.col_norms[self.proc] = np.linalg.norm(xp, axis=0) if self.kp else 0.0
         self.n_ls = 0  # number of subset least-squares fits (diagnostics)
 
     # ------------------------------------------------------------------ full-set properties
@@ -175,23 +191,90 @@ class SubsetFitter:
         tol = (max(self.n, self.kp) * _EPS if rtol is None else rtol) * max(d[0], np.finfo(float).tiny)
         return int(np.sum(d > tol))
 
-    def noise_columns(self, eps: np.ndarray | None, cols: np.ndarray) -> np.ndarray:
-        """Noise regressor columns ``cols`` built from prediction errors ``eps`` (zeros if None)."""
-        return self.design.matrix(eps, cols)
+    def noise_columns(
+        self, eps: np.ndarray | None, cols: np.ndarray, out: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Noise regressor columns ``cols`` built from prediction errors ``eps`` (zeros if None).
+
+        Same values as ``design.matrix(eps, cols)``, written column by column into ``out``
+        (Fortran order; allocated when omitted) without copying the rest of the design.
+        """
+        cols = np.asarray(cols, dtype=int)
+        design = self.design
+        if out is None:
+            out = np.empty((self.n, cols.size), order="F")
+        if eps is None:
+            out[:] = 0.0
+            return out
+        caches = getattr(design, "_caches", None)
+        if caches is None:  # pragma: no cover - other Design implementations
+            out[:] = design.matrix(eps, cols)
+            return out
+        padded = design.pad_errors(eps)
+        for r, e_full, lo, hi, base in zip(
+            design.records, padded, design.offsets[:-1], design.offsets[1:], caches, strict=True
+        ):
+            sig = record_signals(r, e_full)
+            cache = dict(base)
+            for k, c in enumerate(cols):
+                out[lo:hi, k] = _term_column(design.terms[c], sig, design.max_lag, r.n_samples, cache)
+        return out
 
     # ------------------------------------------------------------------ compressed problems
-    def _compress_noise(self, xe: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Project noise columns out of span(Q₀); return (C, W, R of [W | y⊥])."""
-        c = self.q0.T @ xe
-        w = xe - self.q0 @ c
-        norms_before = np.linalg.norm(xe, axis=0)
-        norms_after = np.linalg.norm(w, axis=0)
-        if self.kp and np.any(norms_after < 0.5 * norms_before):
-            c2 = self.q0.T @ w
-            w -= self.q0 @ c2
-            c += c2
-        rw = np.linalg.qr(np.column_stack([w, self.yperp]), mode="r")
-        return c, w, rw
+    def _compress_noise(self, xe: np.ndarray) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+        """Project noise columns out of span(Q₀); return (C, W or None, R of [W | y⊥]).
+
+        Block classical Gram–Schmidt ``W = xe − Q₀C`` followed by a TSQR of ``[W | y⊥]``, both over
+        fixed row blocks that run on worker threads (the blocks and the order in which their
+        contributions are summed depend only on N, so results do not depend on the thread
+        count).  When a column loses more than 99.99 % of its squared norm one Gram–Schmidt pass
+        is no longer accurate to working precision, and a second pass runs; ``W`` is returned
+        only in that case (otherwise it is recomputed on demand from ``xe`` and ``C``).
+        """
+        ke = xe.shape[1]
+        chunks = _row_chunks(self.n)
+        wcopy = None
+        if self.kp:
+            parts = _pmap(lambda r: self.q0[r].T @ xe[r], chunks)
+            c = parts[0]
+            for part in parts[1:]:
+                c = c + part
+            before = np.einsum("ij,ij->j", xe, xe)
+            after = np.maximum(before - np.einsum("ij,ij->j", c, c), 0.0)
+            if np.any(after < 1e-4 * before):
+                w = xe - self.q0 @ c
+                c2 = self.q0.T @ w
+                w -= self.q0 @ c2
+                c += c2
+                wcopy = np.asfortranarray(w)
+        else:
+            c = np.zeros((0, ke))
+
+        def block(r: slice) -> np.ndarray:
+            rows = r.stop - r.start
+            a = np.empty((rows, ke + 1), order="F")
+            if wcopy is not None:
+                a[:, :ke] = wcopy[r]
+            elif self.kp:
+                np.subtract(xe[r], self.q0[r] @ c, out=a[:, :ke])
+            else:
+                a[:, :ke] = xe[r]
+            a[:, ke] = self.yperp[r]
+            if rows < ke + 1:
+                return a
+            qr, _tau, _work, info = _dgeqrf(a, overwrite_a=1)
+            if info != 0:  # pragma: no cover - LAPACK argument errors only
+                raise RuntimeError(f"LAPACK dgeqrf failed with info={info}")
+            return np.triu(qr[: ke + 1, : ke + 1])
+
+        rs = _pmap(block, chunks)
+        if len(rs) == 1:
+            return c, wcopy, rs[0]
+        stacked = np.asfortranarray(np.vstack(rs))
+        qr, _tau, _work, info = _dgeqrf(stacked, overwrite_a=1)
+        if info != 0:  # pragma: no cover
+            raise RuntimeError(f"LAPACK dgeqrf failed with info={info}")
+        return c, wcopy, np.triu(qr[: ke + 1, : ke + 1])
 
     def compressed(self, cols: np.ndarray, eps: np.ndarray | None):
         """Compressed representation of ``[Ψ_S | y]``.
@@ -204,7 +287,8 @@ class SubsetFitter:
             Coordinates of the target.
         rho2 : float
             Squared norm of the target outside the coordinate space.
-        w, rw, eps : as in :class:`SubsetFit`.
+        noise : tuple or None
+            ``(xe, c, rw, w)`` as in :class:`SubsetFit`, None without noise columns.
         """
         cols = np.asarray(cols, dtype=int)
         is_noise = self.noise_mask[cols]
@@ -223,12 +307,23 @@ class SubsetFitter:
             t[self.kp :, nidx] = rw[:ke, :ke]
             b = np.concatenate([self.qy, rw[:ke, ke]])
             rho2 = float(rw[ke, ke] ** 2)
-            return t, b, rho2, w, rw, xe
+            return t, b, rho2, (xe, c, rw, w)
         rho2 = float(self.yperp @ self.yperp)
-        return t, self.qy.copy(), rho2, None, None, None
+        return t, self.qy.copy(), rho2, None
 
-    def ls(self, cols, eps: np.ndarray | None = None) -> SubsetFit:
+    def ls(self, cols, eps: np.ndarray | None = None, extra=()) -> SubsetFit:
         """Least squares of the columns ``cols`` (noise columns built from ``eps``).
+
+        Parameters
+        ----------
+        cols : sequence of int
+            Columns of the sub-model.
+        eps : ndarray, optional
+            Prediction errors for the noise columns.
+        extra : sequence of int
+            Further columns compressed along with ``cols`` (kept in ``fit.t`` so that sub-models
+            of ``cols ∪ extra`` can later be solved by :meth:`refit` without O(N) work, and
+            partial F statistics of the extra columns come for free).
 
         Raises
         ------
@@ -237,14 +332,57 @@ class SubsetFitter:
         """
         cols = np.asarray(cols, dtype=int)
         k = int(cols.size)
-        self.n_ls += 1
         if self.n <= k:
-            raise RankDeficientError(f"least squares needs more rows than columns ({self.n} rows for {k} terms)")
-        t, b, rho2, w, rw, xe = self.compressed(cols, eps)
+            raise RankDeficientError(
+                f"least squares needs more rows than columns ({self.n} rows for {k} terms)"
+            )
+        in_cols = set(cols.tolist())
+        ext = np.array([int(c) for c in extra if int(c) not in in_cols], dtype=int)
+        all_cols = np.concatenate([cols, ext]).astype(int)
+        t, b, rho2, noise = self.compressed(all_cols, eps)
+        return self._solve(cols, t, all_cols, b, rho2, noise, eps, all_cols[self.noise_mask[all_cols]])
+
+    def refit(self, fit: SubsetFit, cols) -> SubsetFit:
+        """Least squares of ``cols`` ⊂ ``fit.t_cols`` with ``fit``'s noise regressors (no O(N) rebuild).
+
+        The compressed coordinates of those columns are columns of ``fit.t``, so this is exact
+        least squares of ``cols`` with the noise columns built from ``fit.eps_in``.
+        """
+        cols = np.asarray(cols, dtype=int)
+        noise = None if fit.xe is None else (fit.xe, fit.c, fit.rw, fit.w)
+        return self._solve(cols, fit.t, fit.t_cols, fit.b, fit.rho2, noise, fit.eps_in, fit.xe_cols)
+
+    def _solve(self, cols, t_all, t_cols, b, rho2, noise, eps, xe_cols) -> SubsetFit:
+        k = int(cols.size)
+        self.n_ls += 1
+        where_t = {int(c): i for i, c in enumerate(t_cols)}
+        t = t_all[:, [where_t[int(c)] for c in cols]]
+        xe, c, rw, w = noise if noise is not None else (None, None, None, None)
+        extra = {
+            "xe": xe,
+            "c": c,
+            "rw": rw,
+            "w": w,
+            "eps_in": eps,
+            "t": t_all,
+            "b": b,
+            "rho2": rho2,
+            "t_cols": np.asarray(t_cols, dtype=int),
+            "xe_cols": None if xe_cols is None or xe is None else np.asarray(xe_cols, dtype=int),
+        }
         if k == 0:
             res = self.y.copy()
-            return SubsetFit(cols, np.zeros(0), res, float(res @ res), self.n, np.zeros((t.shape[0], 0)),
-                             np.zeros((0, 0)), np.zeros(0, dtype=int), w, rw, eps)
+            return SubsetFit(
+                cols,
+                np.zeros(0),
+                res,
+                float(res @ res),
+                self.n,
+                np.zeros((t.shape[0], 0)),
+                np.zeros((0, 0)),
+                np.zeros(0, dtype=int),
+                **extra,
+            )
         qa, ra, pa = scipy.linalg.qr(t, mode="economic", pivoting=True, check_finite=False)
         diag = np.abs(np.diag(ra))
         # rank rule of lstsq_qr: relative to the largest pivot, with tolerance max(N, k)·eps
@@ -260,19 +398,44 @@ class SubsetFitter:
         pidx = np.flatnonzero(~is_noise)
         if pidx.size:
             fitted = self.q0 @ (self.r0[:, self.pos[cols[pidx]]] @ theta[pidx])
-        if xe is not None:
-            fitted += xe @ theta[is_noise]
+        if is_noise.any():
+            where = {int(cc): i for i, cc in enumerate(extra["xe_cols"])}
+            coef = np.zeros(xe.shape[1])
+            coef[[where[int(cc)] for cc in cols[is_noise]]] = theta[is_noise]
+            fitted += xe @ coef
         res = self.y - fitted
         rss = float(res @ res)
-        return SubsetFit(cols, theta, res, rss, self.n - k, qa, ra, pa, w, rw, eps)
+        return SubsetFit(cols, theta, res, rss, self.n - k, qa, ra, pa, **extra)
 
-    def rss_of(self, t: np.ndarray, b: np.ndarray, rho2: float) -> float:
-        """RSS of the compressed problem (no rank test; for screening)."""
-        if t.shape[1] == 0:
-            return float(b @ b) + rho2
-        q, r = np.linalg.qr(t)
-        proj = q.T @ b
-        return max(float(b @ b - proj @ proj), 0.0) + rho2
+    def partial_f(self, fit: SubsetFit, candidates) -> tuple[np.ndarray, int]:
+        """Partial F of adding each candidate (⊂ ``fit.t_cols``) to the sub-model ``fit``.
+
+        Returns
+        -------
+        F : ndarray
+            One value per candidate (NaN for a candidate linearly dependent on the model).
+        dof : int
+            Denominator degrees of freedom N − k − 1.
+        """
+        where_t = {int(c): i for i, c in enumerate(fit.t_cols)}
+        a = fit.t[:, [where_t[int(c)] for c in fit.cols]]
+        x = fit.t[:, [where_t[int(c)] for c in candidates]]
+        k = fit.k
+        q = np.linalg.qr(a)[0] if k else np.zeros((fit.t.shape[0], 0))
+        r = fit.b - q @ (q.T @ fit.b)
+        rss = float(r @ r) + fit.rho2
+        w = x - q @ (q.T @ x)
+        w -= q @ (q.T @ w)
+        nrm2 = np.sum(w * w, axis=0)
+        col2 = np.sum(x * x, axis=0)
+        ok = nrm2 > 1e-20 * np.maximum(col2, np.finfo(float).tiny)
+        g = w.T @ r
+        drss = np.where(ok, g * g / np.where(ok, nrm2, 1.0), 0.0)
+        dof = self.n - k - 1
+        out = np.full(len(candidates), np.nan)
+        new_rss = np.maximum(rss - drss, np.finfo(float).tiny)
+        out[ok] = drss[ok] / (new_rss[ok] / dof)
+        return out, dof
 
     # ------------------------------------------------------------------ ELS
     def els(
@@ -280,6 +443,8 @@ class SubsetFitter:
         cols,
         *,
         initial_errors: np.ndarray | None = None,
+        start: SubsetFit | None = None,
+        extra=(),
         max_iter: int = 50,
         tol: float = 1e-6,
         warn: bool = True,
@@ -293,7 +458,15 @@ class SubsetFitter:
         initial_errors : ndarray, optional
             Warm start (e.g. the previous elimination step's prediction errors); default: the
             residuals of least squares on the sub-model's process terms.
+        start : SubsetFit, optional
+            A fit of a super-model (e.g. the previous elimination step).  The first iteration is
+            then the exact :meth:`refit` of ``start`` — least squares with ``start``'s noise
+            regressors, no O(N) rebuild — tested for convergence like any ELS iteration (its
+            input errors are ``start.eps_in``).  Any ``cols ⊂ start.t_cols`` qualifies.
+        extra : sequence of int
+            Columns compressed along with the sub-model at every iteration (see :meth:`ls`).
         max_iter : int, default 50
+            Maximum number of least-squares refits.
         tol : float, default 1e-6
             Convergence test ‖ε_k − ε_{k−1}‖ / ‖ε_k‖ < tol.
         warn : bool, default True
@@ -307,9 +480,23 @@ class SubsetFitter:
         if max_iter < 1:
             raise ParameterError(f"max_iter must be >= 1, got {max_iter}")
         noise = self.noise_mask[cols]
+        extra = [int(c) for c in extra]
         if not noise.any():
-            return self.ls(cols)
-        if initial_errors is None:
+            fit = self.ls(cols, None, [c for c in extra if not self.noise_mask[c]])
+            if any(self.noise_mask[c] for c in extra):
+                fit = self.ls(cols, fit.residuals, extra)  # same θ; noise candidates from its residuals
+            return fit
+        first = None
+        if (
+            start is not None
+            and start.eps_in is not None
+            and start.t_cols is not None
+            and set(cols.tolist()) <= set(start.t_cols.tolist())
+            and set(int(c) for c in extra) <= set(start.t_cols.tolist())
+        ):
+            first = self.refit(start, cols)
+            eps = start.eps_in
+        elif initial_errors is None:
             eps = self.ls(cols[~noise]).residuals
         else:
             eps = np.asarray(initial_errors, dtype=float)
@@ -318,8 +505,13 @@ class SubsetFitter:
         converged = False
         fit = None
         for it in range(1, max_iter + 1):
-            fit = self.ls(cols, eps)
-            new_eps = fit.residuals if self.residual_mode == "regression" else self._recursive(cols, fit.theta)
+            if first is not None:
+                fit, first = first, None
+            else:
+                fit = self.ls(cols, eps, extra)
+            new_eps = (
+                fit.residuals if self.residual_mode == "regression" else self._recursive(cols, fit.theta)
+            )
             energy = float(new_eps @ new_eps)
             if not np.isfinite(energy) or energy > limit:
                 raise ELSDivergenceError(
@@ -360,29 +552,83 @@ class SubsetFitter:
         return np.concatenate(out)
 
     # ------------------------------------------------------------------ bases for bootstrap
-    def basis_product(self, fit: SubsetFit, rhs_rows) -> np.ndarray:
-        """``Q_Sᵀ E`` for a stream of row blocks of ``E`` (shape (k, B)).
+    def resampled_product(
+        self, fit: SubsetFit, e: np.ndarray, idx, block_rows: int = 4096, workers: int = 1
+    ) -> np.ndarray:
+        """``Q_Sᵀ E*`` with ``E*[n, b] = e[idx[n, b]]``, accumulated over row blocks (shape (k, B)).
+
+        ``E*`` is never stored whole: each block of rows is gathered by a compiled loop and enters
+        one BLAS product, so the whole computation is one ``(· × N)(N × B)`` product.  The left
+        factor is either the basis ``[Q₀ | W]`` of the compressed coordinates (``m`` columns,
+        mapped to ``Q_S`` afterwards by ``R_W⁻ᵀ`` and ``Q_Aᵀ``) or ``Q_S`` itself (``k`` columns,
+        formed first), whichever needs fewer flops.
 
         Parameters
         ----------
         fit : SubsetFit
-        rhs_rows : iterable of (slice, ndarray)
-            Row blocks ``(rows, E[rows, :])`` covering all rows once.
+            The sub-model.
+        e : ndarray, shape (N,)
+            Residuals to resample.
+        idx : ndarray (N, B) or list of (int, int, ndarray)
+            Resampling indices, or fixed column blocks ``(b0, b1, idx[:, b0:b1])`` of them; the
+            blocks are processed by ``workers`` threads, and since every block's arithmetic is
+            fixed the result does not depend on ``workers``.
+        block_rows : int
+            Rows per gathered block.
+        workers : int
+            Threads.
         """
-        f0 = None
-        fw = None
-        for rows, block in rhs_rows:
-            a = self.q0[rows].T @ block
-            f0 = a if f0 is None else f0 + a
-            if fit.w is not None:
-                c = fit.w[rows].T @ block
-                fw = c if fw is None else fw + c
-        assert f0 is not None
-        if fit.w is not None:
-            ke = fit.w.shape[1]
-            fw = scipy.linalg.solve_triangular(fit.rw[:ke, :ke], fw, trans="T", check_finite=False)
-            f0 = np.vstack([f0, fw])
-        return fit.qa.T @ f0
+        blocks = [(0, idx.shape[1], idx)] if isinstance(idx, np.ndarray) else list(idx)
+        b = blocks[-1][1]
+        n = self.n
+        k = fit.k
+        if k == 0:
+            return np.zeros((0, b))
+        w = self.projected_noise(fit)
+        ke = 0 if w is None else w.shape[1]
+        m = self.kp + ke
+        explicit = m * k + k * b < m * b
+        e = np.ascontiguousarray(e, dtype=float)
+        if explicit:
+            left = self.explicit_q(fit)
+        elif w is None:
+            left = self.q0
+        else:
+            left = np.hstack([self.q0, w])
+        out = np.zeros((left.shape[1], b))
+
+        def run(block) -> None:
+            b0, b1, ib = block
+            buf = np.empty((min(block_rows, n), b1 - b0))
+            acc = np.zeros((left.shape[1], b1 - b0))
+            for s in range(0, n, block_rows):
+                stop = min(s + block_rows, n)
+                blk = buf[: stop - s]
+                _gather(e, ib[s:stop], blk)
+                acc += left[s:stop].T @ blk
+            out[:, b0:b1] = acc
+
+        if workers > 1 and len(blocks) > 1:
+            with ThreadPoolExecutor(max_workers=min(workers, len(blocks))) as pool:
+                list(pool.map(run, blocks))
+        else:
+            for blk in blocks:
+                run(blk)
+        if explicit:
+            return out
+        if w is not None:
+            out[self.kp :] = scipy.linalg.solve_triangular(
+                fit.rw[:ke, :ke], out[self.kp :], trans="T", check_finite=False
+            )
+        return fit.qa.T @ out
+
+    def projected_noise(self, fit: SubsetFit) -> np.ndarray | None:
+        """``W = xe − Q₀c``: the sub-model's noise columns with span(Q₀) removed (None without)."""
+        if fit.xe is None:
+            return None
+        if fit.w is None:
+            fit.w = fit.xe - self.q0 @ fit.c
+        return fit.w
 
     def deviations(self, fit: SubsetFit, qtf: np.ndarray) -> np.ndarray:
         """``R⁻¹ (Q_Sᵀ E)`` in the order of ``fit.cols`` (shape (k, B))."""
@@ -394,9 +640,10 @@ class SubsetFitter:
     def explicit_q(self, fit: SubsetFit) -> np.ndarray:
         """Orthonormal factor ``Q_S`` (n_rows × k) of the sub-model, in pivoted order."""
         q = self.q0 @ fit.qa[: self.kp]
-        if fit.w is not None:
-            ke = fit.w.shape[1]
-            qw = scipy.linalg.solve_triangular(fit.rw[:ke, :ke], fit.w.T, trans="T", check_finite=False).T
+        w = self.projected_noise(fit)
+        if w is not None:
+            ke = w.shape[1]
+            qw = scipy.linalg.solve_triangular(fit.rw[:ke, :ke], w.T, trans="T", check_finite=False).T
             q += qw @ fit.qa[self.kp :]
         return q
 
@@ -411,10 +658,59 @@ class SubsetFitter:
             q = self.explicit_q(fit)
             ls = LSFit(fit.theta.copy(), lsres, lsrss, dof, lsrss / dof, q, fit.ra.copy(), fit.pa.copy())
         else:
-            ls = LSFit(np.zeros(0), lsres, lsrss, dof, lsrss / dof, np.zeros((self.n, 0)), np.zeros((0, 0)),
-                       np.zeros(0, dtype=int))
-        return ELSResult(fit.cols.copy(), fit.theta.copy(), fit.prediction_errors.copy(), ls, psi,
-                         fit.iterations, fit.converged, list(fit.changes))
+            ls = LSFit(
+                np.zeros(0),
+                lsres,
+                lsrss,
+                dof,
+                lsrss / dof,
+                np.zeros((self.n, 0)),
+                np.zeros((0, 0)),
+                np.zeros(0, dtype=int),
+            )
+        return ELSResult(
+            fit.cols.copy(),
+            fit.theta.copy(),
+            fit.prediction_errors.copy(),
+            ls,
+            psi,
+            fit.iterations,
+            fit.converged,
+            list(fit.changes),
+        )
+
+
+ROW_CHUNK = 16384
+"""Rows per block of the threaded O(N) kernels (fixed, so results do not depend on the thread count)."""
+
+_EXECUTOR: ThreadPoolExecutor | None = None
+
+
+def _row_chunks(n: int) -> list[slice]:
+    """Fixed row blocks: one block up to 1.5 chunks, else blocks of ROW_CHUNK rows (last one longer)."""
+    if n <= ROW_CHUNK * 3 // 2:
+        return [slice(0, n)]
+    edges = list(range(0, n - ROW_CHUNK // 2, ROW_CHUNK)) + [n]
+    return [slice(a, b) for a, b in zip(edges[:-1], edges[1:], strict=True)]
+
+
+def _pmap(fn, items: list) -> list:
+    """``[fn(x) for x in items]`` on the shared worker threads (in order)."""
+    global _EXECUTOR
+    workers = worker_count()
+    if workers <= 1 or len(items) <= 1:
+        return [fn(x) for x in items]
+    if _EXECUTOR is None:
+        _EXECUTOR = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="narmax")
+    return list(_EXECUTOR.map(fn, items))
+
+
+@numba.njit(cache=True, nogil=True)
+def _gather(e, idx, out):  # pragma: no cover - compiled
+    """out[i, j] = e[idx[i, j]]."""
+    for i in range(idx.shape[0]):
+        for j in range(idx.shape[1]):
+            out[i, j] = e[idx[i, j]]
 
 
 def _rank_error(r: np.ndarray, perm: np.ndarray, rank: int, names: list[str]) -> None:

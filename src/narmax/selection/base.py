@@ -29,6 +29,7 @@ from ..errors import NarmaxError, ParameterError
 from ..estimation import ELSResult, check_alpha, extended_least_squares, parameter_stats
 from ..regressors import Design
 from ..terms import Term
+from ._threads import single_threaded_blas
 
 __all__ = [
     "SelectionResult",
@@ -201,17 +202,24 @@ def select_structure(
     _load_builtin()
     alpha = check_alpha(alpha)
     if method not in _METHODS:
-        raise ParameterError(f"unknown structure-detection method {method!r} (known: {', '.join(sorted(_METHODS))})")
+        raise ParameterError(
+            f"unknown structure-detection method {method!r} (known: {', '.join(sorted(_METHODS))})"
+        )
     forced_idx = resolve_forced(design, forced)
     t0 = time.perf_counter()
-    result = _METHODS[method](design, alpha=alpha, n_bootstrap=n_bootstrap, seed=seed, forced=forced_idx, **options)
+    with single_threaded_blas():
+        result = _METHODS[method](
+            design, alpha=alpha, n_bootstrap=n_bootstrap, seed=seed, forced=forced_idx, **options
+        )
     result.info["elapsed_s"] = time.perf_counter() - t0
     result.info.setdefault("method", method)
     return result
 
 
 @register_method("none")
-def _no_selection(design: Design, *, alpha: float, n_bootstrap: int, seed, forced, **options) -> SelectionResult:
+def _no_selection(
+    design: Design, *, alpha: float, n_bootstrap: int, seed, forced, **options
+) -> SelectionResult:
     """Estimate the whole candidate set by ELS (no structure detection)."""
     els = extended_least_squares(design, **_els_options(options))
     se, lo, hi = t_intervals(els, alpha)

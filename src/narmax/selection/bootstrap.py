@@ -22,7 +22,9 @@ Decisions (measured; see ``docs/selection.md``)
 * Residuals are centred and rescaled by √(N/(N − p)) before resampling (``residual_scale=
   "rescaled"``), so the bootstrap variance matches σ̂² = RSS/(N − p) instead of RSS/N.
 * ``interval="normal"`` (default): the decision at the per-term level uses the bootstrap
-  standard error, θ̂ ± z(1 − a/2)·sd*(θ*); ``interval="percentile"`` uses the percentile interval
+  standard error, θ̂ ± t(1 − a/2; ν)·sd*(θ*) with ν = 1/(1/(B−1) + 1/(N−k)) for the Monte-Carlo
+  error of sd* (see :meth:`BootstrapTester.critical_value`); ``interval="percentile"`` uses the
+  percentile interval
   at that level, which needs B ≥ 2/a replicates (with the Bonferroni level a = alpha/m that is
   thousands).  The *reported* intervals are always the percentile intervals at level alpha.
 * Percentiles use ``np.quantile(..., method=quantile_method)``, default ``"linear"`` (type 7).
@@ -42,14 +44,17 @@ correction, removal, preselect, min_rows_per_term, max_iter, tol, residuals
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
 
 import numpy as np
 from scipy import stats
 
-from ..errors import ParameterError
-from ..regressors import Design
+from ..data import Record
+from ..errors import NarmaxError, ParameterError
+from ..regressors import Design, _term_column, record_signals
+from ..terms import Term
 from ._fitter import SubsetFit, SubsetFitter
+from ._pem import cached_els_factor
+from ._threads import worker_count
 from .base import SelectionResult, register_method
 from .elimination import OptionParser, Significance, per_term_level
 from .strategy import run_backward
@@ -71,6 +76,10 @@ _QUANTILE_METHODS = (
     "midpoint",
     "nearest",
 )
+
+
+REPLICATE_BLOCK = 25
+"""Replicates per block of the bootstrap product (the unit of work of one thread)."""
 
 
 def as_seed_sequence(seed) -> np.random.SeedSequence:
@@ -120,9 +129,11 @@ class BootstrapTester:
         alpha: float,
         *,
         interval: str = "normal",
-        quantile_method: str = "linear",
+        quantile_method: str = "weibull",
         residual_scale: str = "rescaled",
         block_rows: int = 0,
+        noise_regressors: str = "linearized",
+        els_options: dict | None = None,
     ) -> None:
         if isinstance(n_bootstrap, bool) or not isinstance(n_bootstrap, int | np.integer):
             raise ParameterError(f"n_bootstrap must be an integer; got {n_bootstrap!r}")
@@ -145,14 +156,35 @@ class BootstrapTester:
         self.interval = interval
         self.quantile_method = quantile_method
         self.residual_scale = residual_scale
+        self.noise_regressors = noise_regressors
+        self.els_options = dict(els_options or {})
         self.seed_sequence = as_seed_sequence(seed)
         n = fitter.n
         rng = np.random.default_rng(self.seed_sequence)
         dtype = np.int32 if n < 2**31 else np.int64
         self.idx = rng.integers(0, n, size=(n, b), dtype=dtype)
-        self.block_rows = int(block_rows) if block_rows else max(256, (1 << 18) // max(b, 1))
-        self.z_crit = float(stats.norm.ppf(1.0 - level / 2.0))
+        # fixed column blocks of replicates: threads split the product by block, and the result
+        # does not depend on the number of threads
+        width = REPLICATE_BLOCK
+        self.idx_blocks = [
+            (b0, min(b0 + width, b), np.ascontiguousarray(self.idx[:, b0 : min(b0 + width, b)]))
+            for b0 in range(0, b, width)
+        ]
+        self.block_rows = int(block_rows) if block_rows else max(256, (1 << 19) // max(width, 1))
+        self.workers = worker_count()
         self.n_evaluations = 0
+
+    def critical_value(self, dof: int) -> float:
+        """Critical |θ̂|/sd* of the ``normal`` decision at the per-term level.
+
+        sd* is estimated from B replicates, and the replicates resample residuals with N − k
+        degrees of freedom, so θ̂/sd* is referred to Student's t with
+        ν = 1 / (1/(B − 1) + 1/(N − k)) degrees of freedom (Welch–Satterthwaite): with B = 100
+        and a Bonferroni level, the plain normal quantile would let the Monte-Carlo error of sd*
+        inflate the false-inclusion rate by up to 2× (measured).
+        """
+        nu = 1.0 / (1.0 / max(self.n_bootstrap - 1, 1) + 1.0 / max(dof, 1))
+        return float(stats.t.isf(self.level / 2.0, nu))
 
     def resampling_residuals(self, fit: SubsetFit) -> np.ndarray:
         """Residuals to resample: the fit's LS residuals, centred and rescaled as configured."""
@@ -165,28 +197,36 @@ class BootstrapTester:
             e = e * math.sqrt(n / max(n - fit.k, 1))
         return e
 
-    def _blocks(self, e: np.ndarray) -> Iterator[tuple[slice, np.ndarray]]:
-        n = e.shape[0]
-        step = self.block_rows
-        for s in range(0, n, step):
-            rows = slice(s, min(s + step, n))
-            yield rows, e[self.idx[rows]]
+    def replicates(self, fit: SubsetFit, precise: bool = True) -> np.ndarray:
+        """Bootstrap estimates Θ* (k × B) of the sub-model ``fit``.
 
-    def replicates(self, fit: SubsetFit) -> np.ndarray:
-        """Bootstrap estimates Θ* (k × B) of the sub-model ``fit`` (fixed noise regressors)."""
+        ``precise=False`` (screening a loosely converged fit) uses fixed noise regressors even
+        when ``noise_regressors="linearized"``.
+        """
         self.n_evaluations += 1
         if fit.k == 0:
             return np.zeros((0, self.n_bootstrap))
         e = self.resampling_residuals(fit)
-        qtf = self.fitter.basis_product(fit, self._blocks(e))
-        return fit.theta[:, None] + self.fitter.deviations(fit, qtf)
+        if self.noise_regressors == "refit":
+            return self._refit_replicates(fit, e)
+        qtf = self.fitter.resampled_product(fit, e, self.idx_blocks, self.block_rows, self.workers)
+        m = (
+            cached_els_factor(self.fitter, fit)
+            if (self.noise_regressors == "linearized" and precise)
+            else None
+        )
+        if m is None:
+            return fit.theta[:, None] + self.fitter.deviations(fit, qtf)
+        dev = np.empty_like(qtf)
+        dev[fit.pa] = np.linalg.solve(m, qtf)
+        return fit.theta[:, None] + dev
 
-    def __call__(self, fit: SubsetFit) -> Significance:
-        ts = self.replicates(fit)
+    def __call__(self, fit: SubsetFit, precise: bool = True) -> Significance:
+        ts = self.replicates(fit, precise)
         k = fit.k
         if k == 0:
             z = np.zeros(0)
-            return Significance(z, np.zeros(0, bool), z, "asl", z, z, z, {"boot_z": z, "asl": z})
+            return Significance(z, np.zeros(0, bool), z, "asl", z, z, z, z, {"boot_z": z, "asl": z})
         se = ts.std(axis=1, ddof=1)
         with np.errstate(divide="ignore", invalid="ignore"):
             zval = np.where(se > 0, np.abs(fit.theta) / se, np.inf)
@@ -196,8 +236,13 @@ class BootstrapTester:
         if self.interval == "percentile":
             dlo, dhi = np.quantile(ts, [self.level / 2.0, 1.0 - self.level / 2.0], axis=1, method=qm)
             significant = (dlo > 0) | (dhi < 0)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                gap = np.where(significant, np.maximum(dlo, -dhi), np.minimum(-dlo, dhi)) / se
+            distance = np.where(significant, 1.0, -1.0) * np.abs(np.nan_to_num(gap, posinf=1e9))
         else:
-            significant = zval > self.z_crit
+            crit = self.critical_value(fit.dof)
+            significant = zval > crit
+            distance = zval - crit
         below = np.mean(ts <= 0.0, axis=1)
         above = np.mean(ts >= 0.0, axis=1)
         asl = np.minimum(1.0, 2.0 * np.minimum(below, above))
@@ -209,8 +254,37 @@ class BootstrapTester:
             std_errors=se,
             ci_low=lo,
             ci_high=hi,
+            distance=distance,
             extra={"boot_z": zval, "asl": asl, "boot_mean": ts.mean(axis=1)},
         )
+
+    def _refit_replicates(self, fit: SubsetFit, e: np.ndarray) -> np.ndarray:
+        """Model-based replicates: simulate the fitted model driven by resampled residuals, re-run ELS.
+
+        Every replicate has its own output (hence its own z- and e-regressors), so nothing is
+        shared and each replicate costs a full ELS fit — B times the work of ``"fixed"``.
+        """
+        design = self.fitter.design
+        terms = [design.terms[c] for c in fit.cols]
+        out = np.empty((fit.k, self.n_bootstrap))
+        opts = {
+            "max_iter": self.els_options.get("max_iter", 50),
+            "tol": self.els_options.get("tol", 1e-6),
+            "warn": False,
+        }
+        for b in range(self.n_bootstrap):
+            innov = e[self.idx[:, b]]
+            records = []
+            for r, lo, hi in zip(design.records, design.offsets[:-1], design.offsets[1:], strict=True):
+                z_star = _simulate_with_innovations(terms, fit.theta, r, design.max_lag, innov[lo:hi])
+                records.append(Record(r.u, z_star, r.fs, r.input_columns, r.output_column))
+            d_b = Design(terms, records, max_lag=design.max_lag)
+            f_b = SubsetFitter(d_b, self.fitter.residual_mode)
+            try:
+                out[:, b] = f_b.els(np.arange(len(terms)), **opts).theta
+            except NarmaxError:
+                out[:, b] = np.nan
+        return out
 
     def info(self) -> dict:
         return {
@@ -218,19 +292,23 @@ class BootstrapTester:
             "interval": self.interval,
             "quantile_method": self.quantile_method,
             "residual_scale": self.residual_scale,
-            "noise_regressors": "fixed",
+            "noise_regressors": self.noise_regressors,
             "bootstrap_evaluations": self.n_evaluations,
             "seed_entropy": str(self.seed_sequence.entropy),
         }
 
 
-def bootstrap_replicates(fitter: SubsetFitter, fit: SubsetFit, residuals: np.ndarray, idx: np.ndarray) -> np.ndarray:
+def bootstrap_replicates(
+    fitter: SubsetFitter, fit: SubsetFit, residuals: np.ndarray, idx: np.ndarray
+) -> np.ndarray:
     """Θ* for explicit resampled-residual indices ``idx`` (N × B) — the vectorised kernel, for tests.
 
     Parameters
     ----------
     fitter : SubsetFitter
+        The fitter of the design.
     fit : SubsetFit
+        The sub-model.
     residuals : ndarray, shape (N,)
         Residuals to resample.
     idx : ndarray of int, shape (N, B)
@@ -240,15 +318,50 @@ def bootstrap_replicates(fitter: SubsetFitter, fit: SubsetFit, residuals: np.nda
     -------
     ndarray, shape (k, B)
     """
-    blocks = iter([(slice(0, idx.shape[0]), residuals[idx])])
-    return fit.theta[:, None] + fitter.deviations(fit, fitter.basis_product(fit, blocks))
+    return fit.theta[:, None] + fitter.deviations(fit, fitter.resampled_product(fit, residuals, idx))
+
+
+def _simulate_with_innovations(terms, theta, record: Record, start: int, innov: np.ndarray) -> np.ndarray:
+    """Output of the model ``Σθψ + e`` driven by the innovations ``innov`` (rows ``start…``).
+
+    Samples before ``start`` are the measured outputs (initial conditions); e is zero there.
+    """
+    from ..recursion import _compile_feedback, _recurse
+
+    n = record.n_samples
+    e_full = np.zeros(n)
+    e_full[start:] = innov
+    known = record_signals(record, e_full)
+    rows = n - start
+    x = np.array(innov, dtype=float, copy=True)
+    cache: dict = {}
+    fb_static, fb_atoms, fb_theta = [], [], []
+    for term, th in zip(terms, theta, strict=True):
+        if not term.involves("z"):
+            x += th * _term_column(term, known, start, n, cache)
+            continue
+        fb_static.append(Term([(a, p) for a, p in term.factors if "z" not in a.signals]))
+        fb_atoms.append([(a, p) for a, p in term.factors if "z" in a.signals])
+        fb_theta.append(th)
+    mult = np.empty((rows, len(fb_static)))
+    for j, (t, th) in enumerate(zip(fb_static, fb_theta, strict=True)):
+        mult[:, j] = th * _term_column(t, known, start, n, cache)
+    encoded = _compile_feedback(fb_atoms)
+    if encoded is None:
+        raise ParameterError("noise_regressors='refit' needs terms whose z-factors use built-in bases")
+    buf = np.array(record.z, dtype=float)
+    buf[start:] = 0.0
+    with np.errstate(over="ignore", invalid="ignore"):
+        _recurse(x, mult, *encoded, buf, buf, start, 1)
+    return buf
 
 
 def _bootstrap_factory(opts: OptionParser, alpha: float, n_bootstrap: int, seed):
     interval = opts.get("interval", "normal", choices=("normal", "percentile"))
-    quantile_method = opts.get("quantile_method", "linear", choices=_QUANTILE_METHODS)
+    quantile_method = opts.get("quantile_method", "weibull", choices=_QUANTILE_METHODS)
     residual_scale = opts.get("residual_scale", "rescaled", choices=("rescaled", "centered", "raw"))
     block_rows = opts.get("block_rows", 0, kind=int)
+    noise_regressors = opts.get("noise_regressors", "linearized", choices=("linearized", "fixed", "refit"))
 
     def make(fitter: SubsetFitter, m: int, correction: str) -> BootstrapTester:
         level = per_term_level(alpha, correction, m)
@@ -262,13 +375,16 @@ def _bootstrap_factory(opts: OptionParser, alpha: float, n_bootstrap: int, seed)
             quantile_method=quantile_method,
             residual_scale=residual_scale,
             block_rows=block_rows,
+            noise_regressors=noise_regressors,
         )
 
     return make
 
 
 @register_method("bootstrap")
-def bootstrap_method(design: Design, *, alpha: float, n_bootstrap: int, seed, forced, **options) -> SelectionResult:
+def bootstrap_method(
+    design: Design, *, alpha: float, n_bootstrap: int, seed, forced, **options
+) -> SelectionResult:
     """Bootstrap backward elimination (see the module docstring for the options)."""
     opts = OptionParser("bootstrap", options)
     make = _bootstrap_factory(opts, alpha, n_bootstrap, seed)

@@ -29,8 +29,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from scipy import stats
 
-from ..errors import ParameterError, RankDeficientError
+from ..errors import ParameterError
 from ..regressors import Design
 from ._fitter import SubsetFit, SubsetFitter
 from .base import SelectionResult
@@ -67,6 +68,10 @@ class Significance:
     statistic_name : str
     std_errors, ci_low, ci_high : ndarray
         Reported standard errors and (1 − alpha) intervals.
+    distance : ndarray
+        Signed distance of each term from its decision boundary in standard-error units
+        (positive = significant), used to decide whether a loosely converged ELS fit is
+        precise enough for the decision.
     extra : dict of str to ndarray
         Further per-term statistics for the result.
     """
@@ -78,10 +83,12 @@ class Significance:
     std_errors: np.ndarray
     ci_low: np.ndarray
     ci_high: np.ndarray
+    distance: np.ndarray
     extra: dict[str, np.ndarray] = field(default_factory=dict)
 
 
-Tester = Callable[[SubsetFit], Significance]
+Tester = Callable[..., Significance]
+"""``tester(fit, precise=True) -> Significance``; ``precise=False`` allows cheaper screening statistics."""
 
 
 @dataclass
@@ -104,6 +111,7 @@ def per_term_level(alpha: float, correction: str, m: int) -> float:
     alpha : float
         Family-wise (``bonferroni``) or per-term (``none``) level.
     correction : {"bonferroni", "none"}
+        Multiplicity correction.
     m : int
         Number of candidate terms open to selection.
 
@@ -126,16 +134,22 @@ class OptionParser:
         self.options = dict(options)
         self.known: list[str] = []
 
-    def get(self, name: str, default: Any, *, choices: Sequence[Any] | None = None, kind: type | None = None) -> Any:
+    def get(
+        self, name: str, default: Any, *, choices: Sequence[Any] | None = None, kind: type | None = None
+    ) -> Any:
         """Return option ``name`` (or ``default``), checking membership in ``choices`` / type ``kind``."""
         self.known.append(name)
         value = self.options.pop(name, default)
         if choices is not None and value not in choices:
             opts = ", ".join(repr(c) for c in choices)
-            raise ParameterError(f"option {name!r} of method {self.method!r} must be one of {opts}; got {value!r}")
+            raise ParameterError(
+                f"option {name!r} of method {self.method!r} must be one of {opts}; got {value!r}"
+            )
         if kind is int:
             if isinstance(value, bool) or not isinstance(value, int | np.integer):
-                raise ParameterError(f"option {name!r} of method {self.method!r} must be an integer; got {value!r}")
+                raise ParameterError(
+                    f"option {name!r} of method {self.method!r} must be an integer; got {value!r}"
+                )
             value = int(value)
         elif kind is float:
             try:
@@ -145,7 +159,9 @@ class OptionParser:
                     f"option {name!r} of method {self.method!r} must be a number; got {value!r}"
                 ) from None
             if not np.isfinite(value):
-                raise ParameterError(f"option {name!r} of method {self.method!r} must be finite; got {value!r}")
+                raise ParameterError(
+                    f"option {name!r} of method {self.method!r} must be finite; got {value!r}"
+                )
         return value
 
     def els(self) -> dict[str, Any]:
@@ -193,6 +209,22 @@ def needs_preselection(fitter: SubsetFitter, min_rows_per_term: float) -> str | 
     return None
 
 
+def step_tolerance(n_rows: int) -> float:
+    """Default ELS tolerance of the intermediate elimination steps: min(1e-2, 1/√N).
+
+    The error a loosely converged ELS fit leaves in a t / bootstrap-z statistic is about
+    0.27·(relative residual change)·√N standard errors (measured on the speed-benchmark system,
+    N = 80,000, and on Billings' example, N = 2,000), so this tolerance keeps it below ~0.3.
+    Removals closer than :data:`DECISION_MARGIN` to the boundary, and the final model, are
+    re-tested on a fit converged to the full ``tol``.
+    """
+    return min(1e-2, 1.0 / np.sqrt(max(n_rows, 1)))
+
+
+DECISION_MARGIN = 0.75
+"""Decisions within this many standard errors of the boundary are re-taken on a fully converged fit."""
+
+
 def backward_elimination(
     fitter: SubsetFitter,
     start: Sequence[int],
@@ -201,13 +233,17 @@ def backward_elimination(
     forced: Sequence[int],
     removal: str,
     els_options: dict[str, Any],
+    step_tol: float | None = None,
     initial_errors: np.ndarray | None = None,
+    reentry: str = "final",
+    level: float = 0.05,
 ) -> EliminationOutcome:
     """Backward elimination: fit, test, remove, re-estimate (warm-started ELS), until nothing goes.
 
     Parameters
     ----------
     fitter : SubsetFitter
+        Fitter of the design.
     start : sequence of int
         Columns of the starting model (the full candidate set or a pre-selection).
     tester : callable
@@ -217,43 +253,129 @@ def backward_elimination(
     removal : {"least", "all"}
         Remove only the least significant insignificant term per step, or all of them.
     els_options : dict
-        ``max_iter`` and ``tol`` of every ELS refit.
+        ``max_iter``, ``tol`` (and ``warn``) of the ELS fits; the final model and every
+        decision near the boundary use ``tol``.
+    step_tol : float, optional
+        Looser ELS tolerance of the intermediate steps (default :func:`step_tolerance`).
     initial_errors : ndarray, optional
         Warm start of the first ELS.
+    reentry : {"final", "step", "never"}, default "final"
+        Offer the removed term with the largest partial F (if its p value is below ``level``)
+        re-entry — after every removal (``"step"``) or once elimination has converged
+        (``"final"``): it is added if it passes the method's own test in the augmented model, and
+        elimination resumes.  A term eliminated early, while collinear substitutes were still in
+        the model, can so come back and push them out.  Models already visited are never
+        re-entered, so the procedure cannot cycle.
+    level : float
+        Per-term level of the re-entry screen.
 
     Returns
     -------
     EliminationOutcome
+        The final fit is converged to ``tol`` and every remaining term passed its test on it.
     """
     if removal not in ("least", "all"):
         raise ParameterError(f"removal must be 'least' or 'all'; got {removal!r}")
     forced_set = set(int(f) for f in forced)
-    active = [int(c) for c in start]
-    for f in forced_set:
-        if f not in active:
-            active.append(f)
-    active.sort()
+    active = sorted(set(int(c) for c in start) | forced_set)
     names = fitter.names
+    tol = float(els_options.get("tol", 1e-6))
+    loose_tol = step_tolerance(fitter.n) if step_tol is None else float(step_tol)
+    loose = dict(els_options, tol=max(tol, loose_tol))
     history: list[dict[str, Any]] = []
     eps = initial_errors
+    prev: SubsetFit | None = None
     total_iter = 0
     step = 0
     emptied = False
+
+    def choose(sig: Significance, cand: np.ndarray) -> np.ndarray:
+        if cand.size == 0:
+            return cand
+        if removal == "least":
+            return np.array([cand[np.argmin(sig.order[cand])]])
+        return cand[np.argsort(sig.order[cand])]
+
+    def fit_is_precise(fit: SubsetFit) -> bool:
+        return bool(fit.changes) and fit.changes[-1] < tol
+
+    def removable(fit: SubsetFit, sig: Significance) -> np.ndarray:
+        free = np.array([int(c) not in forced_set for c in fit.cols], dtype=bool)
+        return np.flatnonzero(free & ~sig.significant)
+
+    pool = sorted(set(int(c) for c in start) | forced_set)
+    visited: set[frozenset[int]] = set()
+    n_reentries = 0
+
+    def try_reentry(fit: SubsetFit, eps_now: np.ndarray | None):
+        """The removed term with the largest partial F, added if it passes the method's test."""
+        outside = [c for c in pool if c not in set(active)]
+        if not outside or n_reentries >= len(pool):
+            return None
+        probe = fit if set(outside) <= set(fit.t_cols.tolist()) else fitter.ls(fit.cols, fit.eps_in, outside)
+        fvals, dof = fitter.partial_f(probe, outside)
+        for i in np.argsort(-np.nan_to_num(fvals, nan=-1.0)):
+            if not np.isfinite(fvals[i]) or stats.f.sf(fvals[i], 1, dof) >= level:
+                return None
+            j = outside[i]
+            trial = sorted([*active, j])
+            if frozenset(trial) in visited:
+                continue
+            fit_aug = fitter.els(trial, initial_errors=eps_now, **els_options)
+            sig_aug = tester(fit_aug)
+            pos = int(np.flatnonzero(fit_aug.cols == j)[0])
+            return (fit_aug, sig_aug, j, pos) if sig_aug.significant[pos] else None
+        return None
+
     while True:
-        fit = fitter.els(active, initial_errors=eps, **els_options)
+        fit = fitter.els(active, initial_errors=eps, start=prev, **loose)
         total_iter += fit.iterations
         eps = fit.prediction_errors
-        sig = tester(fit)
-        cols = fit.cols
-        free = np.array([c not in forced_set for c in cols], dtype=bool)
-        cand = np.flatnonzero(free & ~sig.significant)
-        if cand.size == 0:
+        has_noise = bool(fitter.noise_mask[fit.cols].any()) if fit.k else False
+        loose_fit = has_noise and not fit_is_precise(fit)
+        # a loosely converged fit is screened with the cheap fixed-regressor statistics; every
+        # decision that is kept is re-taken below on a precise fit with the full statistics
+        sig = tester(fit, precise=not loose_fit)
+        cand = removable(fit, sig)
+        drop = choose(sig, cand)
+        if loose_fit and removal == "all" and drop.size:
+            # remove now what is clearly insignificant; borderline terms wait for a precise fit
+            drop = drop[sig.distance[drop] <= -DECISION_MARGIN]
+        if loose_fit and (drop.size == 0 or np.any(sig.distance[drop] > -DECISION_MARGIN)):
+            fit = fitter.els(active, initial_errors=eps, **els_options)
+            total_iter += fit.iterations
+            eps = fit.prediction_errors
+            sig = tester(fit)
+            cand = removable(fit, sig)
+            drop = choose(sig, cand)
+        visited.add(frozenset(active))
+        if reentry == "step" or (reentry == "final" and drop.size == 0):
+            got = try_reentry(fit, eps) if step else None
+            if got is not None:
+                fit_aug, sig_aug, j, pos = got
+                total_iter += fit_aug.iterations
+                step += 1
+                n_reentries += 1
+                active = [int(c) for c in fit_aug.cols]
+                history.append(
+                    {
+                        "step": step,
+                        "action": "add",
+                        "removed": [],
+                        "added": [names[j]],
+                        "statistic": float(sig_aug.statistic[pos]),
+                        "statistic_name": sig_aug.statistic_name,
+                        "n_terms": len(active),
+                        "els_iterations": int(fit_aug.iterations),
+                    }
+                )
+                eps = fit_aug.prediction_errors
+                prev = fit_aug
+                continue
+        if drop.size == 0:
             break
-        if removal == "least":
-            drop = np.array([cand[np.argmin(sig.order[cand])]])
-        else:
-            drop = cand[np.argsort(sig.order[cand])]
         step += 1
+        cols = fit.cols
         removed = [int(cols[i]) for i in drop]
         keep = [int(c) for c in cols if int(c) not in removed]
         history.append(
@@ -269,6 +391,7 @@ def backward_elimination(
             }
         )
         active = keep
+        prev = fit
         if not active:
             emptied = True
             break
@@ -295,11 +418,14 @@ def finish_result(
     info = dict(info)
     info.setdefault("els_iterations", int(fit.iterations))
     info.setdefault("els_converged", bool(fit.converged))
-    return SelectionResult(method, fit.cols.copy(), els, sig.std_errors, sig.ci_low, sig.ci_high, history, info,
-                           stats)
+    return SelectionResult(
+        method, fit.cols.copy(), els, sig.std_errors, sig.ci_low, sig.ci_high, history, info, stats
+    )
 
 
-def fallback_model(fitter: SubsetFitter, forced: Sequence[int], method: str, warn_list: list[str]) -> list[int]:
+def fallback_model(
+    fitter: SubsetFitter, forced: Sequence[int], method: str, warn_list: list[str]
+) -> list[int]:
     """Columns of the model returned when elimination removed every term: forced terms, else the constant."""
     design = fitter.design
     if forced:
@@ -309,10 +435,11 @@ def fallback_model(fitter: SubsetFitter, forced: Sequence[int], method: str, war
         msg = f"{method}: elimination removed every term; returning the constant-only model"
         cols = [const]
     else:
-        msg = f"{method}: elimination removed every term and the constant is not a candidate; returning an empty model"
+        msg = (
+            f"{method}: elimination removed every term and the constant is not a candidate; "
+            "returning an empty model"
+        )
         cols = []
     warnings.warn(msg, SelectionWarning, stacklevel=4)
     warn_list.append(msg)
     return cols
-
-

@@ -40,12 +40,13 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from scipy import stats
 
 from ..regressors import Design
 from ._fitter import SubsetFitter
 from .base import SelectionResult, register_method
 from .bootstrap import _bootstrap_factory
-from .elimination import OptionParser, SelectionWarning, finish_result
+from .elimination import OptionParser, SelectionWarning, finish_result, per_term_level
 from .strategy import run_backward
 from .ttest import TTester, t_test_significance
 
@@ -74,10 +75,21 @@ class ForwardPath:
     rss0: float
     n_forced: int
 
-    def size(self, criterion: str, n: int, err_tol: float) -> int:
+    def size(self, criterion: str, n: int, err_tol: float, level: float = 0.05) -> int:
         """Number of columns (including forced ones) chosen by ``criterion``."""
         k_all = len(self.order)
         if k_all == self.n_forced:
+            return k_all
+        if criterion == "ftest":
+            prev = self.rss0
+            for k in range(k_all):
+                rss = self.rss[k]
+                if k >= self.n_forced:
+                    dof = n - (k + 1)
+                    fval = (prev - rss) / max(rss / max(dof, 1), np.finfo(float).tiny)
+                    if dof < 1 or stats.f.sf(fval, 1, dof) >= level:
+                        return k
+                prev = rss
             return k_all
         if criterion == "err":
             total = 0.0
@@ -112,7 +124,9 @@ def forward_path(
     t : ndarray, shape (m, q)
         Compressed candidate columns (coordinates of the design columns ``cols``).
     b : ndarray, shape (m,)
-        Compressed target; ``rho2`` is its squared norm outside the coordinate space.
+        Compressed target.
+    rho2 : float
+        Squared norm of the target outside the coordinate space.
     cols : sequence of int
         Design column of each column of ``t``.
     forced : sequence of int
@@ -191,6 +205,7 @@ def frols_select(
     max_terms: int | None = None,
     min_rows_per_term: float = 10.0,
     noise_passes: int = 4,
+    level: float = 0.05,
     els_options: dict[str, Any],
 ) -> tuple[list[int], ForwardPath, list[dict[str, Any]], np.ndarray | None]:
     """FROLS with the noise-term passes described in the module docstring.
@@ -217,9 +232,17 @@ def frols_select(
         mt = max_terms if max_terms is not None else _default_max_terms(fitter, len(cols), min_rows_per_term)
         t, b, rho2, *_ = fitter.compressed(np.asarray(cols, dtype=int), eps)
         fcols = [f for f in forced if f in cols]
-        path = forward_path(t, b, rho2, cols, forced=fcols, max_terms=mt, yy=fitter.yy,
-                            stop_err_tol=err_tol if criterion == "err" else None)
-        k = path.size(criterion, n, err_tol)
+        path = forward_path(
+            t,
+            b,
+            rho2,
+            cols,
+            forced=fcols,
+            max_terms=mt,
+            yy=fitter.yy,
+            stop_err_tol=err_tol if criterion == "err" else None,
+        )
+        k = path.size(criterion, n, err_tol, level)
         return path.order[:k], path
 
     passes: list[dict[str, Any]] = []
@@ -245,12 +268,12 @@ def frols_preselect(
     fitter: SubsetFitter,
     forced: Sequence[int],
     *,
-    criterion: str = "aic",
+    criterion: str = "bic",
     max_terms: int | None = None,
     min_rows_per_term: float = 10.0,
     els_options: dict[str, Any],
 ) -> list[int]:
-    """Forward pre-selection for the combined strategy: FROLS (liberal AIC stop by default).
+    """Forward pre-selection for the combined strategy: FROLS (BIC stop by default).
 
     Returns
     -------
@@ -260,17 +283,24 @@ def frols_preselect(
     kw = {k: v for k, v in els_options.items() if k in ("max_iter", "tol")}
     kw["warn"] = False
     sel, *_ = frols_select(
-        fitter, forced, criterion=criterion, max_terms=max_terms, min_rows_per_term=min_rows_per_term,
+        fitter,
+        forced,
+        criterion=criterion,
+        max_terms=max_terms,
+        min_rows_per_term=min_rows_per_term,
         els_options=kw,
     )
     return sorted(set(sel) | {int(f) for f in forced})
 
 
 @register_method("frols")
-def frols_method(design: Design, *, alpha: float, n_bootstrap: int, seed, forced, **options) -> SelectionResult:
+def frols_method(
+    design: Design, *, alpha: float, n_bootstrap: int, seed, forced, **options
+) -> SelectionResult:
     """FROLS structure detection (options: criterion, err_tol, max_terms, min_rows_per_term, noise_passes)."""
     opts = OptionParser("frols", options)
-    criterion = opts.get("criterion", "bic", choices=("aic", "bic", "err"))
+    criterion = opts.get("criterion", "ftest", choices=("ftest", "bic", "aic", "err"))
+    correction = opts.get("correction", "bonferroni", choices=("bonferroni", "none"))
     err_tol = opts.get("err_tol", 1e-3, kind=float)
     max_terms = opts.get("max_terms", None)
     if max_terms is not None:
@@ -282,13 +312,21 @@ def frols_method(design: Design, *, alpha: float, n_bootstrap: int, seed, forced
     opts.finish()
     fitter = SubsetFitter(design, residual_mode)
     step_kw = dict(els_kw, warn=False)
+    level = per_term_level(alpha, correction, design.p - len(forced))
     sel, path, passes, eps = frols_select(
-        fitter, forced, criterion=criterion, err_tol=err_tol, max_terms=max_terms, min_rows_per_term=min_rows,
-        noise_passes=noise_passes, els_options=step_kw,
+        fitter,
+        forced,
+        criterion=criterion,
+        err_tol=err_tol,
+        max_terms=max_terms,
+        min_rows_per_term=min_rows,
+        noise_passes=noise_passes,
+        level=level,
+        els_options=step_kw,
     )
     cols = sorted(sel)
     fit = fitter.els(cols, initial_errors=eps, **els_kw)
-    sig = t_test_significance(fit, alpha, alpha)
+    sig = t_test_significance(fit, level, alpha, fitter, "els")
     err_of = dict(zip(path.order, path.err, strict=True))
     history = []
     for i, c in enumerate(sel):
@@ -307,6 +345,8 @@ def frols_method(design: Design, *, alpha: float, n_bootstrap: int, seed, forced
     info = {
         "alpha": alpha,
         "criterion": criterion,
+        "correction": correction,
+        "per_term_alpha": level if criterion == "ftest" else None,
         "err_tol": err_tol if criterion == "err" else None,
         "passes": passes,
         "els_iterations": int(fit.iterations),
@@ -318,23 +358,36 @@ def frols_method(design: Design, *, alpha: float, n_bootstrap: int, seed, forced
 
 
 @register_method("frols+bootstrap")
-def frols_bootstrap_method(design: Design, *, alpha: float, n_bootstrap: int, seed, forced, **options) -> SelectionResult:
+def frols_bootstrap_method(
+    design: Design, *, alpha: float, n_bootstrap: int, seed, forced, **options
+) -> SelectionResult:
     """FROLS pre-selection, then bootstrap backward elimination (options of ``bootstrap``)."""
     opts = OptionParser("frols+bootstrap", options)
     make = _bootstrap_factory(opts, alpha, n_bootstrap, seed)
-    return run_backward("frols+bootstrap", design, opts, make, alpha=alpha, forced=forced, seed=seed,
-                        preselect_default="always")
+    return run_backward(
+        "frols+bootstrap",
+        design,
+        opts,
+        make,
+        alpha=alpha,
+        forced=forced,
+        seed=seed,
+        preselect_default="always",
+    )
 
 
 @register_method("frols+ttest")
-def frols_ttest_method(design: Design, *, alpha: float, n_bootstrap: int, seed, forced, **options) -> SelectionResult:
+def frols_ttest_method(
+    design: Design, *, alpha: float, n_bootstrap: int, seed, forced, **options
+) -> SelectionResult:
     """FROLS pre-selection, then t-test backward elimination (options of ``ttest``)."""
-    from .elimination import per_term_level
-
     opts = OptionParser("frols+ttest", options)
 
-    def make(fitter: SubsetFitter, m: int, correction: str) -> TTester:
-        return TTester(per_term_level(alpha, correction, m), alpha)
+    covariance = opts.get("covariance", "els", choices=("els", "ls"))
 
-    return run_backward("frols+ttest", design, opts, make, alpha=alpha, forced=forced, seed=seed,
-                        preselect_default="always")
+    def make(fitter: SubsetFitter, m: int, correction: str) -> TTester:
+        return TTester(per_term_level(alpha, correction, m), alpha, fitter, covariance)
+
+    return run_backward(
+        "frols+ttest", design, opts, make, alpha=alpha, forced=forced, seed=seed, preselect_default="always"
+    )

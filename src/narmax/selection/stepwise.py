@@ -42,6 +42,7 @@ max_iter, tol, residuals
 
 from __future__ import annotations
 
+import functools
 import warnings
 from typing import Any
 
@@ -50,9 +51,16 @@ from scipy import stats
 
 from ..estimation import check_alpha
 from ..regressors import Design
-from ._fitter import SubsetFitter
+from ._fitter import SubsetFit, SubsetFitter
 from .base import SelectionResult, register_method
-from .elimination import OptionParser, SelectionWarning, fallback_model, finish_result, per_term_level
+from .elimination import (
+    OptionParser,
+    SelectionWarning,
+    fallback_model,
+    finish_result,
+    per_term_level,
+    step_tolerance,
+)
 from .ttest import t_test_significance
 
 __all__ = ["stepwise_method", "f_thresholds"]
@@ -74,87 +82,83 @@ def f_thresholds(a_in: float, a_out: float, n: int, p: int) -> tuple[float, floa
     -------
     (float, float)
     """
-    f_in = float(stats.f.isf(a_in, 1, max(n - p - 1, 1)))
-    f_out = float(stats.f.isf(a_out, 1, max(n - p, 1)))
+    f_in = _f_isf(float(a_in), max(n - p - 1, 1))
+    f_out = _f_isf(float(a_out), max(n - p, 1))
     return f_in, min(f_out, f_in)
 
 
-class _State:
-    """Current stepwise model, its ELS fit and the compressed candidate matrix for its errors."""
+@functools.lru_cache(maxsize=4096)
+def _f_isf(level: float, dof: int) -> float:
+    return float(stats.f.isf(level, 1, dof))
 
-    def __init__(self, fitter: SubsetFitter, els_kw: dict[str, Any]) -> None:
+
+LOOSE_MAX_ITER = 2
+"""ELS iterations per change of an intermediate stepwise model (the first one reuses the previous
+fit's compressed candidates; the stopping decision is always re-taken on a fully converged fit)."""
+
+
+class _State:
+    """Current stepwise model and its ELS fit, which also carries every other candidate compressed.
+
+    Each ELS iteration compresses the model *and* all other candidates with the same prediction
+    errors, so F_in of every candidate and F_out of every term come from one small matrix.
+    """
+
+    def __init__(self, fitter: SubsetFitter, loose: dict[str, Any], full: dict[str, Any]) -> None:
         self.fitter = fitter
-        self.els_kw = els_kw
-        self.all = np.arange(fitter.design.p)
-        self.has_noise = bool(fitter.noise_mask.any())
+        self.loose = loose
+        self.full = full
+        self.precise = False
+        self.all = list(range(fitter.design.p))
         self.eps: np.ndarray | None = None
+        self.fit: SubsetFit | None = None
         self.iterations = 0
         self.model: list[int] = []
-        self.t = self.b = None
-        self.rho2 = 0.0
-        self._compress(None)
+        self.set_model([])
 
-    def _compress(self, eps: np.ndarray | None) -> None:
-        # before any model exists the prediction errors are the output itself
-        e = self.fitter.y if eps is None else eps
-        self.t, self.b, self.rho2, *_ = self.fitter.compressed(self.all, e if self.has_noise else None)
-
-    def set_model(self, model: list[int]) -> None:
-        self.model = sorted(model)
-        if not self.model:
-            self.eps = None
-        else:
-            fit = self.fitter.els(self.model, initial_errors=self.eps, **self.els_kw)
+    def set_model(self, model: list[int], precise: bool = False) -> None:
+        self.model = sorted(int(c) for c in model)
+        others = [c for c in self.all if c not in set(self.model)]
+        start = self.fit if self.fit is not None and self.fit.t_cols is not None else None
+        if self.precise or precise:
+            # converge the model alone, then compress the candidates once with its final errors
+            fit = self.fitter.els(self.model, initial_errors=self.eps, start=start, **self.full)
             self.iterations += fit.iterations
-            self.eps = fit.prediction_errors if self.fitter.noise_mask[self.model].any() else fit.residuals
-        if self.has_noise:
-            self._compress(self.eps)
-
-    def rss_and_basis(self) -> tuple[float, np.ndarray, np.ndarray]:
-        """RSS of the current model, orthonormal basis of its columns, and the residual (compressed)."""
-        a = self.t[:, self.model]
-        if a.shape[1] == 0:
-            q = np.zeros((self.t.shape[0], 0))
+            if others and fit.eps_in is not None:
+                fit = self.fitter.ls(self.model, fit.eps_in, others)
+            elif others:
+                fit = self.fitter.els(self.model, extra=others, **self.full)
         else:
-            q, _ = np.linalg.qr(a)
-        r = self.b - q @ (q.T @ self.b)
-        return float(r @ r) + self.rho2, q, r
+            fit = self.fitter.els(
+                self.model, initial_errors=self.eps, start=start, extra=others, **self.loose
+            )
+            self.iterations += fit.iterations
+        self.fit = fit
+        self.eps = fit.prediction_errors if self.model else None
 
-    def f_in(self, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """F_in of every candidate outside the model (NaN inside or for dependent columns)."""
-        rss, q, r = self.rss_and_basis()
-        w = self.t - q @ (q.T @ self.t)
-        w -= q @ (q.T @ w)
-        nrm2 = np.sum(w * w, axis=0)
-        col2 = np.sum(self.t * self.t, axis=0)
-        out = np.full(self.t.shape[1], np.nan)
-        ok = nrm2 > 1e-20 * np.maximum(col2, np.finfo(float).tiny)
-        ok[self.model] = False
-        g = w.T @ r
-        drss = np.where(ok, g * g / np.where(ok, nrm2, 1.0), 0.0)
-        p = len(self.model)
-        dof = n - p - 1
-        new_rss = np.maximum(rss - drss, np.finfo(float).tiny)
-        out[ok] = drss[ok] / (new_rss[ok] / dof)
-        return out, drss
+    def f_in(self) -> np.ndarray:
+        """F_in of every candidate (NaN inside the model or for dependent columns)."""
+        out = np.full(len(self.all), np.nan)
+        others = [c for c in self.all if c not in set(self.model)]
+        if others:
+            vals, _ = self.fitter.partial_f(self.fit, others)
+            out[others] = vals
+        return out
 
     def f_out(self, n: int) -> np.ndarray:
-        """F_out of every term in the model (squared t statistic of its coefficient)."""
-        p = len(self.model)
+        """F_out of every term in the model (its squared t statistic with RSS_p/(N − p))."""
+        fit = self.fit
+        p = fit.k
         if p == 0:
             return np.zeros(0)
-        a = self.t[:, self.model]
-        q, r = np.linalg.qr(a)
-        coef = np.linalg.solve(r, q.T @ self.b) if p else np.zeros(0)
-        rinv = np.linalg.inv(r)
-        diag = np.sum(rinv * rinv, axis=1)
-        rss, _, _ = self.rss_and_basis()
-        s2 = rss / (n - p)
-        return coef * coef / (diag * s2)
+        var = np.diag(fit.unscaled_covariance()) * fit.rss / (n - p)
+        return fit.theta**2 / var
 
 
 @register_method("stepwise")
-def stepwise_method(design: Design, *, alpha: float, n_bootstrap: int, seed, forced, **options) -> SelectionResult:
+def stepwise_method(
+    design: Design, *, alpha: float, n_bootstrap: int, seed, forced, **options
+) -> SelectionResult:
     """Stepwise regression (see the module docstring for the options)."""
     opts = OptionParser("stepwise", options)
     a_in = check_alpha(opts.get("alpha_in", alpha), "alpha_in")
@@ -167,7 +171,8 @@ def stepwise_method(design: Design, *, alpha: float, n_bootstrap: int, seed, for
     warn_list: list[str] = []
     if a_out < a_in:
         msg = (
-            f"stepwise: alpha_out={a_out:g} < alpha_in={a_in:g} would make F_out > F_in; using alpha_out = alpha_in"
+            f"stepwise: alpha_out={a_out:g} < alpha_in={a_in:g} would make F_out > F_in; "
+            "using alpha_out = alpha_in"
         )
         warnings.warn(msg, SelectionWarning, stacklevel=3)
         warn_list.append(msg)
@@ -178,17 +183,33 @@ def stepwise_method(design: Design, *, alpha: float, n_bootstrap: int, seed, for
     lin = per_term_level(a_in, correction, m)
     lout = per_term_level(a_out, correction, m)
     max_steps = 4 * design.p if max_steps is None else int(max_steps)
-    step_kw = dict(els_kw, warn=False)
-    state = _State(fitter, step_kw)
+    # intermediate models (often misspecified, so ELS may converge slowly or not at all) get a
+    # loose, capped ELS; decisions near a threshold and the final model get the full ELS
+    loose = dict(
+        els_kw,
+        warn=False,
+        tol=max(els_kw["tol"], step_tolerance(fitter.n)),
+        max_iter=min(els_kw["max_iter"], LOOSE_MAX_ITER),
+    )
+    state = _State(fitter, loose, dict(els_kw, warn=False))
     forced_set = {int(f) for f in forced}
     names = fitter.names
     history: list[dict[str, Any]] = []
     # step 1: forced terms
     if forced_set:
         state.set_model(sorted(forced_set))
-        history.append({"step": 1, "action": "force", "removed": [], "added": [names[c] for c in sorted(forced_set)],
-                        "statistic": None, "statistic_name": "F", "n_terms": len(forced_set),
-                        "els_iterations": state.iterations})
+        history.append(
+            {
+                "step": 1,
+                "action": "force",
+                "removed": [],
+                "added": [names[c] for c in sorted(forced_set)],
+                "statistic": None,
+                "statistic_name": "F",
+                "n_terms": len(forced_set),
+                "els_iterations": state.iterations,
+            }
+        )
     seen = {frozenset(state.model)}
     moves: dict[int, int] = {}
     stopped = "no candidate reaches F_in"
@@ -213,23 +234,27 @@ def stepwise_method(design: Design, *, alpha: float, n_bootstrap: int, seed, for
     while n_steps < max_steps and not cycling:
         # step 2: inclusion
         p = len(state.model)
-        if p + 1 >= n:
-            stopped = "no degrees of freedom left"
-            break
         f_in_crit, _ = f_thresholds(lin, lout, n, p)
-        fin, _ = state.f_in(n)
-        if np.all(np.isnan(fin)):
-            stopped = "no candidate left"
-            break
-        j = int(np.nanargmax(fin))
-        if not fin[j] >= f_in_crit:
+        fin = state.f_in() if p + 1 < n else np.full(design.p, np.nan)
+        j = -1 if np.all(np.isnan(fin)) else int(np.nanargmax(fin))
+        if j < 0 or not fin[j] >= f_in_crit:
+            if not state.precise and state.model and fitter.noise_mask[state.model].any():
+                # re-take the stopping decision on a fully converged ELS fit
+                state.precise = True
+                state.set_model(state.model)
+                seen.add(frozenset(state.model))
+                continue
+            stopped = "no candidate reaches F_in" if j >= 0 else "no candidate left"
             break
         new = frozenset([*state.model, j])
         if new in seen:
             cycling = True
             stopped = "cycling"
-            msg = (f"stepwise: term {names[j]!r} entered and left the model repeatedly ({moves.get(j, 0)} moves); "
-                   f"cycling detected, stopped at the current model")
+            msg = (
+                f"stepwise: term {names[j]!r} entered and left the model repeatedly "
+                f"({moves.get(j, 0)} moves); "
+                f"cycling detected, stopped at the current model"
+            )
             warnings.warn(msg, SelectionWarning, stacklevel=3)
             warn_list.append(msg)
             break
@@ -254,8 +279,10 @@ def stepwise_method(design: Design, *, alpha: float, n_bootstrap: int, seed, for
             if new in seen:
                 cycling = True
                 stopped = "cycling"
-                msg = (f"stepwise: term {names[col]!r} entered and left the model repeatedly "
-                       f"({moves.get(col, 0)} moves); cycling detected, stopped at the current model")
+                msg = (
+                    f"stepwise: term {names[col]!r} entered and left the model repeatedly "
+                    f"({moves.get(col, 0)} moves); cycling detected, stopped at the current model"
+                )
                 warnings.warn(msg, SelectionWarning, stacklevel=3)
                 warn_list.append(msg)
                 break
@@ -273,7 +300,7 @@ def stepwise_method(design: Design, *, alpha: float, n_bootstrap: int, seed, for
     cols = list(state.model)
     if not cols:
         cols = fallback_model(fitter, sorted(forced_set), "stepwise", warn_list)
-    fit = fitter.els(cols, initial_errors=state.eps, **els_kw)
+    fit = fitter.els(cols, initial_errors=state.eps, start=state.fit, **els_kw)
     sig = t_test_significance(fit, lout, alpha)
     final_fout = state.f_out(n) if cols == state.model else np.full(len(cols), np.nan)
     sig.extra["F_out"] = final_fout

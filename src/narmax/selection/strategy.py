@@ -15,9 +15,8 @@ import warnings
 from collections.abc import Callable
 from typing import Any
 
-import numpy as np
-
 from ..errors import RankDeficientError
+from ..estimation import ConvergenceWarning
 from ..regressors import Design
 from ._fitter import SubsetFitter
 from .base import SelectionResult
@@ -53,13 +52,16 @@ def run_backward(
     method : str
         Name recorded in the result.
     design : Design
+        Candidate terms and data.
     opts : OptionParser
         Method options (the method's own options must be read by ``make_tester``).
     make_tester : callable
         ``make_tester(fitter, m, correction) -> tester``; ``m`` is the number of candidates open to
         selection.  The tester may carry an ``info()`` method whose dict goes into the result.
     alpha : float
+        Significance level.
     forced : list of int
+        Columns always kept.
     seed : any
         Recorded in the result.
     preselect_default : {"auto", "always", "never"}
@@ -72,11 +74,15 @@ def run_backward(
     from .frols import frols_preselect
 
     correction = opts.get("correction", "bonferroni", choices=("bonferroni", "none"))
-    removal = opts.get("removal", "least", choices=("least", "all"))
+    removal = opts.get("removal", "all", choices=("all", "least"))
+    reentry = opts.get("reentry", "final", choices=("final", "step", "never"))
     preselect = opts.get("preselect", preselect_default, choices=("auto", "always", "never"))
     min_rows = opts.get("min_rows_per_term", 10.0, kind=float)
-    pre_criterion = opts.get("preselect_criterion", "aic", choices=("aic", "bic", "err"))
+    pre_criterion = opts.get("preselect_criterion", "bic", choices=("bic", "aic", "ftest", "err"))
     pre_max = opts.get("preselect_max_terms", None)
+    step_tol = opts.get("step_tol", None)
+    if step_tol is not None:
+        step_tol = float(step_tol)
     els_kw = opts.els()
     residual_mode = els_kw.pop("residuals")
     fitter = SubsetFitter(design, residual_mode)
@@ -92,11 +98,19 @@ def run_backward(
 
     def do_preselect(why: str | None) -> list[int]:
         if why is not None:
-            msg = f"{method}: {why}; the full model cannot be fitted reliably, so FROLS pre-selects the candidates"
+            msg = (
+                f"{method}: {why}; the full model cannot be fitted reliably, "
+                "so FROLS pre-selects the candidates"
+            )
             warnings.warn(msg, SelectionWarning, stacklevel=4)
             warn_list.append(msg)
         pre = frols_preselect(
-            fitter, forced, criterion=pre_criterion, max_terms=pre_max, min_rows_per_term=min_rows, els_options=els_kw
+            fitter,
+            forced,
+            criterion=pre_criterion,
+            max_terms=pre_max,
+            min_rows_per_term=min_rows,
+            els_options=els_kw,
         )
         history.append(
             {
@@ -116,30 +130,60 @@ def run_backward(
         preselected = do_preselect(reason)
         start = preselected
     try:
-        outcome = backward_elimination(fitter, start, tester, forced=forced, removal=removal, els_options=step_kw)
+        outcome = backward_elimination(
+            fitter,
+            start,
+            tester,
+            forced=forced,
+            removal=removal,
+            els_options=step_kw,
+            step_tol=step_tol,
+            reentry=reentry,
+            level=tester.level,
+        )
     except RankDeficientError as exc:
         if preselect != "auto" or preselected is not None:
             raise
         preselected = do_preselect(f"the full model is rank deficient ({exc})")
-        outcome = backward_elimination(fitter, preselected, tester, forced=forced, removal=removal,
-                                       els_options=step_kw)
+        outcome = backward_elimination(
+            fitter,
+            preselected,
+            tester,
+            forced=forced,
+            removal=removal,
+            els_options=step_kw,
+            step_tol=step_tol,
+            reentry=reentry,
+            level=tester.level,
+        )
     history.extend(outcome.history)
     fit = outcome.fit
     final_cols = [int(c) for c in fit.cols]
     if outcome.emptied:
         final_cols = fallback_model(fitter, forced, method, warn_list)
-    # final estimate: fully converged ELS (warn if it is not)
-    fit = fitter.els(final_cols, initial_errors=fit.prediction_errors, **els_kw)
-    sig = tester(fit)
+    if outcome.emptied:
+        fit = fitter.els(final_cols, initial_errors=None, **els_kw)
+        sig = tester(fit)
+    else:
+        sig = outcome.significance
+        if not fit.converged:
+            warnings.warn(
+                f"{method}: extended least squares of the final model did not converge in "
+                f"{els_kw['max_iter']} "
+                f"iterations (last relative residual change {fit.changes[-1]:.2e} >= tol {els_kw['tol']:g})",
+                ConvergenceWarning,
+                stacklevel=4,
+            )
     info: dict[str, Any] = {
         "alpha": alpha,
         "correction": correction,
         "per_term_alpha": getattr(tester, "level", alpha),
         "n_tested": m,
         "removal": removal,
+        "reentry": reentry,
         "preselected": None if preselected is None else [fitter.names[c] for c in preselected],
         "els_iterations": int(fit.iterations),
-        "els_iterations_total": int(outcome.els_iterations + fit.iterations),
+        "els_iterations_total": int(outcome.els_iterations),
         "els_converged": bool(fit.converged),
         "steps": outcome.steps,
         "warnings": warn_list,
@@ -148,8 +192,3 @@ def run_backward(
     extra = tester.info() if hasattr(tester, "info") else {}
     info.update(extra)
     return finish_result(method, fitter, fit, sig, history, info)
-
-
-def sorted_unique(cols) -> list[int]:
-    """Sorted list of distinct ints."""
-    return sorted({int(c) for c in np.asarray(cols).ravel()})

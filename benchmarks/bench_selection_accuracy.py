@@ -1,0 +1,267 @@
+"""Structure-detection accuracy: exact / over / under rates per method on systems of known structure.
+
+Systems (issue 3; ``narmax.selection._known_systems``):
+
+S1  z(n) = 0.2z(n−1) + 0.1z(n−1)u(n−1) + 0.9u(n−2) + e(n), u ~ U(−1,1), e ~ N(0, 0.05²), N = 1000,
+    candidates ``poly:nu=2,nz=2,ne=0,degree=2,umin=1`` (15 terms)
+S2  z(n) = −0.605z(n−1) − 0.163z(n−2)² + 0.588u(n−1) − 0.24u(n−2) + e(n), u ~ U(−1,1),
+    e ~ N(0, 0.1²), N = 500, candidates ``poly:nu=2,nz=2,ne=0,degree=3,umin=1`` (35 terms)
+S3  Billings' NARMAX example (noise terms), N = 2000, ``poly:nu=2,nz=2,ne=2,degree=2,umin=1`` (28)
+S4  z(n) = 0.5z(n−1) − 0.3z(n−3) + 0.6u(n−1) + 0.4u(n−2)z(n−2) − 0.35u(n−4)³ + e(n), u ~ U(−1,1),
+    e ~ N(0, 0.1²), N = 500, ``poly:nu=4,nz=4,ne=0,degree=3,umin=1`` (165 terms, 331 residual dof)
+
+Every realization draws from its own ``SeedSequence(seed).spawn`` stream, so the table does not
+depend on the number of workers.  Exact = exactly the true terms; over = all true terms plus
+spurious ones; under = at least one true term missing (paper Sec. VI).
+
+Usage::
+
+    .venv/bin/python benchmarks/bench_selection_accuracy.py   # 100 realizations, default methods
+    .venv/bin/python benchmarks/bench_selection_accuracy.py --n 200 --jobs 2
+    .venv/bin/python benchmarks/bench_selection_accuracy.py --variants      # the decision measurements
+    .venv/bin/python benchmarks/bench_selection_accuracy.py --systems S3 --json out.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+import warnings
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # one BLAS thread per worker: 2 workers on 2 cores
+
+import numpy as np  # noqa: E402
+from joblib import Parallel, delayed  # noqa: E402
+
+from narmax import Design, parse_spec  # noqa: E402
+from narmax.selection import select_structure  # noqa: E402
+from narmax.selection._known_systems import SYSTEMS  # noqa: E402
+
+# (label, method, options) — the default configuration of every method
+METHODS: list[tuple[str, str, dict]] = [
+    ("bootstrap", "bootstrap", {}),
+    ("ttest", "ttest", {}),
+    ("stepwise", "stepwise", {}),
+    ("frols", "frols", {}),
+    ("frols+bootstrap", "frols+bootstrap", {}),
+]
+
+# the measurements behind the defaults (docs/selection.md, "Decisions")
+VARIANTS: list[tuple[str, str, dict]] = [
+    ("bootstrap", "bootstrap", {}),
+    ("boot removal=least", "bootstrap", {"removal": "least"}),
+    ("boot removal=all reentry=never", "bootstrap", {"reentry": "never"}),
+    ("boot removal=least reentry=never", "bootstrap", {"removal": "least", "reentry": "never"}),
+    ("boot reentry=step", "bootstrap", {"reentry": "step"}),
+    (
+        "boot correction=none (paper)",
+        "bootstrap",
+        {"correction": "none", "interval": "percentile", "quantile_method": "linear"},
+    ),
+    ("boot corr=none normal", "bootstrap", {"correction": "none"}),
+    ("boot corr=none pct weibull", "bootstrap", {"correction": "none", "interval": "percentile"}),
+    ("boot residual_scale=raw", "bootstrap", {"residual_scale": "raw"}),
+    ("boot noise_regressors=fixed", "bootstrap", {"noise_regressors": "fixed"}),
+    ("boot preselect=never", "bootstrap", {"preselect": "never"}),
+    ("ttest", "ttest", {}),
+    ("ttest removal=least", "ttest", {"removal": "least"}),
+    ("ttest reentry=never", "ttest", {"reentry": "never"}),
+    ("ttest correction=none", "ttest", {"correction": "none"}),
+    ("ttest covariance=ls", "ttest", {"covariance": "ls"}),
+    ("ttest preselect=never", "ttest", {"preselect": "never"}),
+    ("stepwise", "stepwise", {}),
+    ("stepwise correction=none", "stepwise", {"correction": "none"}),
+    ("frols", "frols", {}),
+    ("frols bic", "frols", {"criterion": "bic"}),
+    ("frols aic", "frols", {"criterion": "aic"}),
+    ("frols err=1e-3", "frols", {"criterion": "err", "err_tol": 1e-3}),
+    ("frols+bootstrap", "frols+bootstrap", {}),
+    ("frols+bootstrap aic", "frols+bootstrap", {"preselect_criterion": "aic"}),
+    ("frols+ttest", "frols+ttest", {}),
+]
+
+MASTER_SEED = 20_240_613
+
+
+def classify(selected: set[str], truth: set[str]) -> str:
+    """exact / over / under (paper Sec. VI)."""
+    if selected == truth:
+        return "exact"
+    if truth <= selected:
+        return "over"
+    return "under"
+
+
+def run_realization(system: str, seed: np.random.SeedSequence, methods) -> dict:
+    """All methods on one realization of one system."""
+    sysobj = SYSTEMS[system](seed)
+    design = Design(parse_spec(sysobj.spec).terms, sysobj.record)
+    truth = set(sysobj.true_terms)
+    out = {}
+    for label, method, options in methods:
+        t0 = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            try:
+                res = select_structure(design, method, seed=seed.generate_state(1)[0].item(), **options)
+                sel = {design.term_names[i] for i in res.selected}
+                cls = classify(sel, truth)
+                extra = sorted(sel - truth)
+                missing = sorted(truth - sel)
+            except Exception as exc:  # noqa: BLE001 - a failed detection counts as a failure
+                cls, extra, missing = "error", [repr(exc)], []
+        out[label] = {"class": cls, "extra": extra, "missing": missing, "time": time.perf_counter() - t0}
+    return out
+
+
+def run(systems: list[str], n: int, methods, jobs: int) -> dict:
+    """Rates per system and method."""
+    results: dict = {}
+    for system in systems:
+        seeds = np.random.SeedSequence([MASTER_SEED, list(SYSTEMS).index(system)]).spawn(n)
+        t0 = time.perf_counter()
+        rows = Parallel(n_jobs=jobs)(delayed(run_realization)(system, s, methods) for s in seeds)
+        wall = time.perf_counter() - t0
+        per = {}
+        for label, _, _ in methods:
+            classes = [r[label]["class"] for r in rows]
+            spurious: dict[str, int] = {}
+            missing: dict[str, int] = {}
+            for r in rows:
+                for t in r[label]["extra"]:
+                    spurious[t] = spurious.get(t, 0) + 1
+                for t in r[label]["missing"]:
+                    missing[t] = missing.get(t, 0) + 1
+            per[label] = {
+                "exact": 100.0 * classes.count("exact") / n,
+                "over": 100.0 * classes.count("over") / n,
+                "under": 100.0 * classes.count("under") / n,
+                "error": 100.0 * classes.count("error") / n,
+                "mean_time_s": float(np.mean([r[label]["time"] for r in rows])),
+                "top_spurious": sorted(spurious.items(), key=lambda kv: -kv[1])[:3],
+                "top_missing": sorted(missing.items(), key=lambda kv: -kv[1])[:3],
+            }
+        results[system] = {"n": n, "wall_s": wall, "methods": per}
+        print_table(system, per, n, wall)
+    return results
+
+
+def print_table(system: str, per: dict, n: int, wall: float) -> None:
+    """One table per system."""
+    print(f"\n{system}: {n} realizations ({wall:.0f} s wall)")
+    print(f"{'method':32s} {'exact':>6s} {'over':>6s} {'under':>6s} {'time/s':>7s}  most frequent errors")
+    for label, r in per.items():
+        err = r["top_missing"][:2] + r["top_spurious"][:2]
+        note = ", ".join(f"{'-' if (t, c) in r['top_missing'] else '+'}{t} {c}" for t, c in err)
+        if r["error"]:
+            note = f"ERRORS {r['error']:.0f}% " + note
+        print(
+            f"{label:32s} {r['exact']:6.1f} {r['over']:6.1f} {r['under']:6.1f} "
+            f"{r['mean_time_s']:7.3f}  {note}"
+        )
+    sys.stdout.flush()
+
+
+def _calibration_one(i: int, with_refit: bool) -> dict:
+    from narmax.selection._fitter import SubsetFitter
+    from narmax.selection.bootstrap import BootstrapTester
+    from narmax.selection.ttest import t_test_significance
+
+    sysobj = SYSTEMS["S3"](np.random.SeedSequence([MASTER_SEED, 99, i]))
+    design = Design(parse_spec(sysobj.spec).terms, sysobj.record)
+    fitter = SubsetFitter(design)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fit = fitter.els(np.arange(design.p), tol=1e-6)
+    out = {
+        "t (LS covariance, Eq. 10)": t_test_significance(fit, 0.05, 0.05).extra["t"],
+        "t (ELS covariance)": t_test_significance(fit, 0.05, 0.05, fitter, "els").extra["t"],
+    }
+    kinds = ["fixed", "linearized"] + (["refit"] if with_refit else [])
+    for kind in kinds:
+        tester = BootstrapTester(fitter, 100, i, 0.05 / design.p, 0.05, noise_regressors=kind)
+        out[f"bootstrap z ({kind})"] = np.sign(fit.theta) * tester(fit).extra["boot_z"]
+    return out
+
+
+def calibration(n: int, jobs: int, with_refit: bool) -> dict:
+    """Null-term statistics of the full S3 model: their spread should be N(0, 1)."""
+    rows = Parallel(n_jobs=jobs)(delayed(_calibration_one)(i, with_refit) for i in range(n))
+    sysobj = SYSTEMS["S3"](0)
+    design = Design(parse_spec(sysobj.spec).terms, sysobj.record)
+    null = [j for j, t in enumerate(design.term_names) if t not in sysobj.true_terms]
+    print(f"\nCalibration on S3 (full 28-term model, {n} realizations, {len(null)} null terms):")
+    print(f"{'statistic':32s} {'mean sd':>8s} {'max sd':>7s} {'P(|.|>1.96)':>12s} {'P(|.|>2.58)':>12s}")
+    result = {}
+    for key in rows[0]:
+        a = np.array([r[key] for r in rows])[:, null]
+        sd = a.std(axis=0)
+        r = {
+            "mean_sd": float(sd.mean()),
+            "max_sd": float(sd.max()),
+            "p196": float(np.mean(np.abs(a) > 1.96)),
+            "p258": float(np.mean(np.abs(a) > 2.58)),
+        }
+        result[key] = r
+        print(f"{key:32s} {r['mean_sd']:8.3f} {r['max_sd']:7.2f} {r['p196']:12.3f} {r['p258']:12.4f}")
+    print("(nominal: sd 1, 0.050, 0.0100)")
+    return result
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command-line entry point."""
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--n", type=int, default=100, help="realizations per system (default 100)")
+    ap.add_argument("--jobs", type=int, default=2, help="joblib workers (default 2)")
+    ap.add_argument("--systems", default="S1,S2,S3,S4")
+    ap.add_argument(
+        "--variants", action="store_true", help="run the decision variants instead of the defaults"
+    )
+    ap.add_argument("--methods", default=None, help="comma-separated labels to keep")
+    ap.add_argument("--json", default=None, help="write the results as JSON")
+    ap.add_argument(
+        "--calibration",
+        type=int,
+        default=0,
+        metavar="R",
+        help="instead: null-term calibration of the t / bootstrap statistics on S3 (R realizations)",
+    )
+    ap.add_argument(
+        "--with-refit", action="store_true", help="include the (slow) model-based refit bootstrap"
+    )
+    args = ap.parse_args(argv)
+    if args.calibration:
+        res = calibration(args.calibration, args.jobs, args.with_refit)
+        if args.json:
+            with open(args.json, "w") as fh:
+                json.dump(res, fh, indent=1)
+        return 0
+    methods = VARIANTS if args.variants else METHODS
+    if args.methods:
+        keep = set(args.methods.split(","))
+        methods = [m for m in methods if m[0] in keep]
+    systems = args.systems.split(",")
+    results = run(systems, args.n, methods, args.jobs)
+    if not args.variants:
+        print(
+            "\nGoal: best method >= 95 % exact on every system, "
+            "default (bootstrap) within 5 points of the best"
+        )
+        for system, r in results.items():
+            best = max(r["methods"].items(), key=lambda kv: kv[1]["exact"])
+            boot = r["methods"].get("bootstrap", {}).get("exact", float("nan"))
+            print(
+                f"  {system}: best {best[0]} {best[1]['exact']:.1f} %, bootstrap {boot:.1f} % "
+                f"(gap {best[1]['exact'] - boot:.1f})"
+            )
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(results, fh, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,212 @@
+"""Structure-detection speed: bootstrap (B = 100), t test and stepwise on N = 80,000 samples.
+
+Data: the speed system of ``narmax.selection._known_systems`` (a 4th-order linear system driven
+through u and tanh u, coloured noise C(q)e), candidates ``additive:nu=4,nz=4,ne=4,basis=tanh``
+(the paper's 27-term set).  Goals (issue 3): bootstrap detection ≤ 1 s, t test and stepwise
+≤ 0.3 s on this 2-core machine.
+
+The bootstrap is timed side by side with a *straightforward* implementation of the same
+algorithm (same decisions, same resampling indices): every elimination step re-runs the core
+``extended_least_squares`` (which rebuilds Ψ and refactorises it at every iteration) to full
+tolerance, and the B replicates are B separate ``numpy.linalg.lstsq`` solves.
+
+Usage::
+
+    .venv/bin/python benchmarks/bench_selection_speed.py             # + straightforward bootstrap
+    .venv/bin/python benchmarks/bench_selection_speed.py --no-naive  # skip the (slow) straightforward run
+    .venv/bin/python benchmarks/bench_selection_speed.py --repeat 5 --json speed.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+import warnings
+
+import numpy as np
+from scipy import stats
+
+from narmax import Design, parse_spec
+from narmax.estimation import extended_least_squares
+from narmax.selection import select_structure
+from narmax.selection._known_systems import speed_system
+
+GOALS = {"bootstrap": 1.0, "ttest": 0.3, "stepwise": 0.3}
+
+
+def naive_bootstrap(
+    design: Design,
+    *,
+    alpha: float = 0.05,
+    n_bootstrap: int = 100,
+    seed: int = 0,
+    tol: float = 1e-6,
+    max_iter: int = 50,
+) -> tuple[list[int], int]:
+    """The bootstrap detection of ``narmax`` written the straightforward way.
+
+    Same decisions as ``select_structure(design, "bootstrap")`` with its defaults (Bonferroni
+    level, ``normal`` decision with the Student-t critical value, least-significant removal,
+    re-entry after every step, centred and rescaled residuals, the same resampling indices), but
+    every ELS runs to full tolerance through the core :func:`extended_least_squares` (Ψ rebuilt
+    and refactorised at every iteration) and every replicate is its own ``numpy.linalg.lstsq``.
+
+    Returns
+    -------
+    selected : list of int
+    lstsq_calls : int
+        Number of least-squares solves.
+    """
+    n_rows = design.n_rows
+    level = alpha / design.p
+    rng = np.random.default_rng(np.random.SeedSequence(seed))
+    idx = rng.integers(0, n_rows, size=(n_rows, n_bootstrap), dtype=np.int32)
+    nu_b = max(n_bootstrap - 1, 1)
+    calls = 0
+
+    def bootstrap_z(cols, eps):
+        nonlocal calls
+        els = extended_least_squares(design, cols, tol=tol, max_iter=max_iter, initial_errors=eps, warn=False)
+        calls += els.iterations + 1
+        psi, theta = els.psi, els.theta
+        res = els.fit.residuals
+        k = len(cols)
+        e = (res - res.mean()) * np.sqrt(n_rows / (n_rows - k))
+        fitted = psi @ theta
+        reps = np.empty((k, n_bootstrap))
+        for b in range(n_bootstrap):
+            reps[:, b] = np.linalg.lstsq(psi, fitted + e[idx[:, b]], rcond=None)[0]
+            calls += 1
+        z = np.abs(theta) / reps.std(axis=1, ddof=1)
+        nu = 1.0 / (1.0 / nu_b + 1.0 / (n_rows - k))
+        return els, z, z > stats.t.isf(level / 2.0, nu)
+
+    def partial_p(cols, j, eps):
+        nonlocal calls
+        trial = sorted([*cols, j])
+        psi = design.matrix(eps, trial)
+        coef, res, *_ = np.linalg.lstsq(psi, design.target, rcond=None)
+        calls += 1
+        r = design.target - psi @ coef
+        s2 = r @ r / (n_rows - len(trial))
+        cov = np.linalg.inv(psi.T @ psi) * s2
+        i = trial.index(j)
+        t = coef[i] / np.sqrt(cov[i, i])
+        return 2 * stats.t.sf(abs(t), n_rows - len(trial))
+
+    active = list(range(design.p))
+    eps = None
+    visited = set()
+    removed_any = False
+    while True:
+        els, z, sig = bootstrap_z(active, eps)
+        eps = els.residuals
+        visited.add(frozenset(active))
+        if removed_any:
+            outside = [c for c in range(design.p) if c not in active]
+            pvals = [partial_p(active, j, eps) for j in outside]
+            best = int(np.argmin(pvals)) if pvals else -1
+            if best >= 0 and pvals[best] < level and frozenset([*active, outside[best]]) not in visited:
+                trial = sorted([*active, outside[best]])
+                els_t, z_t, sig_t = bootstrap_z(trial, eps)
+                if sig_t[trial.index(outside[best])]:
+                    active, eps = trial, els_t.residuals
+                    continue
+        cand = [i for i in range(len(active)) if not sig[i]]
+        if not cand:
+            return active, calls
+        drop = min(cand, key=lambda i: z[i])
+        active = [c for i, c in enumerate(active) if i != drop]
+        removed_any = True
+
+
+def time_method(design: Design, method: str, repeat: int) -> tuple[float, list[float], object]:
+    """Best-of-``repeat`` wall time of ``select_structure`` (seconds)."""
+    times = []
+    res = None
+    for _ in range(repeat):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            t0 = time.perf_counter()
+            res = select_structure(design, method, n_bootstrap=100, seed=0)
+            times.append(time.perf_counter() - t0)
+    return min(times), times, res
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command-line entry point."""
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--n", type=int, default=80_000)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--no-naive", action="store_true", help="skip the straightforward implementation")
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args(argv)
+
+    system = speed_system(args.seed, n=args.n)
+    cands = parse_spec(system.spec)
+    t0 = time.perf_counter()
+    design = Design(cands.terms, system.record)
+    t_design = time.perf_counter() - t0
+    truth = set(system.true_terms)
+    # warm-up: numba kernels and caches load once per process
+    small = Design(cands.terms, system.record.slice(0, 2000))
+    for m in ("bootstrap", "ttest", "stepwise"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            select_structure(small, m)
+    print(
+        f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+        f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'default')}"
+    )
+    print(
+        f"data: N = {args.n}, {design.p} candidates ({system.spec}), {design.n_rows} rows; "
+        f"building the design: {t_design:.3f} s (not included below)"
+    )
+    rows = {}
+    for method in ("bootstrap", "ttest", "stepwise", "frols"):
+        best, times, res = time_method(design, method, args.repeat)
+        sel = {design.term_names[i] for i in res.selected}
+        rows[method] = {
+            "best_s": best,
+            "times_s": times,
+            "exact": sel == truth,
+            "n_terms": len(sel),
+            "steps": len(res.history),
+            "els_iterations_total": res.info.get("els_iterations_total"),
+        }
+        goal = GOALS.get(method)
+        ok = "" if goal is None else f"  goal <= {goal:.1f} s: {'met' if best <= goal else 'MISSED'}"
+        print(
+            f"{method:10s} {best:7.3f} s  (runs {', '.join(f'{t:.3f}' for t in times)})  "
+            f"exact={sel == truth} terms={len(sel)} steps={len(res.history)}{ok}"
+        )
+    if not args.no_naive:
+        t0 = time.perf_counter()
+        sel_naive, calls = naive_bootstrap(design, seed=0)
+        t_naive = time.perf_counter() - t0
+        same = sorted(sel_naive) == sorted(int(c) for c in rows_selected(design, "bootstrap"))
+        ratio = t_naive / rows["bootstrap"]["best_s"]
+        rows["bootstrap_naive"] = {"s": t_naive, "lstsq_calls": calls, "same_terms": same, "ratio": ratio}
+        print(
+            f"straightforward bootstrap: {t_naive:.1f} s ({calls} least-squares solves), same terms: {same}; "
+            f"speed-up {ratio:.0f}x"
+        )
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump({"n": args.n, "design_s": t_design, "methods": rows}, fh, indent=1)
+    return 0
+
+
+def rows_selected(design: Design, method: str) -> list[int]:
+    """Selected columns of one (untimed) run."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return [int(c) for c in select_structure(design, method, n_bootstrap=100, seed=0).selected]
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,404 @@
+"""Structure detection: known structures, the vectorised bootstrap, determinism, bad input."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import warnings
+
+import numpy as np
+import pytest
+import scipy.linalg
+import statsmodels.api as sm
+
+from narmax import Design, ParameterError, Record, Term, extended_least_squares, parse_spec
+from narmax.selection import SelectionWarning, SubsetFitter, method_names, select_structure
+from narmax.selection._known_systems import speed_system, system_s1, system_s3, system_s4
+from narmax.selection._pem import els_unscaled_covariance, pem_gradient
+from narmax.selection.bootstrap import BootstrapTester, bootstrap_replicates, min_replicates
+from narmax.selection.stepwise import f_thresholds
+
+METHODS = ["bootstrap", "ttest", "stepwise", "frols", "frols+bootstrap", "frols+ttest"]
+
+
+def design_of(system) -> Design:
+    return Design(parse_spec(system.spec).terms, system.record)
+
+
+def selected_names(design: Design, result) -> list[str]:
+    return sorted(design.term_names[i] for i in result.selected)
+
+
+@pytest.fixture(scope="module")
+def s1_designs():
+    return {seed: (design_of(system_s1(seed)), sorted(system_s1(seed).true_terms)) for seed in (0, 1, 3)}
+
+
+@pytest.fixture(scope="module")
+def s3():
+    system = system_s3(1)
+    return design_of(system), system
+
+
+# --------------------------------------------------------------------------- known structures
+
+
+def test_registered_methods():
+    assert set(METHODS) | {"none"} <= set(method_names())
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_s1_exact_structure(s1_designs, method):
+    for seed, (design, truth) in s1_designs.items():
+        res = select_structure(design, method, seed=seed)
+        assert selected_names(design, res) == truth, (method, seed)
+
+
+@pytest.mark.parametrize("method", ["bootstrap", "ttest", "stepwise", "frols+bootstrap"])
+@pytest.mark.parametrize("seed", [0, 2])
+def test_billings_narmax_exact_structure(method, seed):
+    system = system_s3(seed)
+    design = design_of(system)
+    res = select_structure(design, method, seed=seed)
+    assert selected_names(design, res) == sorted(system.true_terms)
+    theta = dict(
+        zip(
+            selected_names(design, res),
+            res.els.theta[np.argsort([design.term_names[i] for i in res.selected])],
+            strict=True,
+        )
+    )
+    for term, true in zip(system.true_terms, system.true_theta, strict=True):
+        assert abs(theta[term] - true) < 0.06, (term, theta[term], true)
+
+
+def test_result_records_history_and_statistics(s3):
+    design, system = s3
+    res = select_structure(design, "bootstrap", seed=0)
+    assert res.elapsed_s > 0
+    assert res.info["els_iterations"] >= 1 and res.info["els_converged"]
+    assert res.info["n_bootstrap"] == 100
+    assert res.history, "elimination must record its steps"
+    for h in res.history:
+        assert {"step", "action", "removed", "added", "statistic", "statistic_name", "n_terms"} <= set(h)
+    removed = [t for h in res.history for t in h["removed"]]
+    added = [t for h in res.history for t in h["added"]]
+    assert set(removed) - set(added) == set(design.term_names) - set(selected_names(design, res))
+    k = res.n_terms
+    for arr in (res.std_errors, res.ci_low, res.ci_high, res.statistics["asl"], res.statistics["boot_z"]):
+        assert arr.shape == (k,)
+    assert np.all(res.ci_low < res.ci_high)
+    assert np.all((res.ci_low > 0) | (res.ci_high < 0)), "every kept term's interval excludes zero"
+    assert list(res.selected) == sorted(res.selected)
+
+
+def test_none_method_and_estimator_options(s3):
+    design, _ = s3
+    res = select_structure(design, "none", max_iter=30, tol=1e-6)
+    assert res.n_terms == design.p
+    # the estimator always passes max_iter and tol
+    for method in METHODS:
+        select_structure(design, method, max_iter=40, tol=1e-6)
+
+
+# --------------------------------------------------------------------------- estimation pieces
+
+
+def test_subset_fitter_matches_ols_and_core_els(s3):
+    design, _ = s3
+    fitter = SubsetFitter(design)
+    cols = [0, 2, 5, 7, 11]
+    proc = [c for c in cols if not design.noise_mask[c]]
+    ls = fitter.ls(proc)
+    ols = sm.OLS(design.target, design.matrix(None, proc)).fit()
+    np.testing.assert_allclose(ls.theta, ols.params, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(ls.std_errors(), ols.bse, rtol=1e-9)
+    a = extended_least_squares(design, cols, tol=1e-9, max_iter=200)
+    b = fitter.els(cols, tol=1e-9, max_iter=200)
+    assert a.iterations == b.iterations
+    np.testing.assert_allclose(b.theta, a.theta, atol=1e-12)
+    np.testing.assert_allclose(b.residuals, a.residuals, atol=1e-12)
+    els = fitter.to_els_result(b)
+    np.testing.assert_allclose(els.covariance(), a.covariance(), rtol=1e-8, atol=1e-16)
+    np.testing.assert_allclose(els.psi[:, els.fit.perm], els.fit.q @ els.fit.r, atol=1e-12)
+
+
+def test_refit_of_a_submodel_is_exact_least_squares(s3):
+    design, _ = s3
+    fitter = SubsetFitter(design)
+    full = fitter.els(np.arange(design.p), tol=1e-8)
+    sub = [c for c in range(design.p) if c not in (3, 9, 20)]
+    down = fitter.refit(full, sub)
+    direct = fitter.ls(sub, full.eps_in)
+    np.testing.assert_allclose(down.theta, direct.theta, atol=1e-12)
+    np.testing.assert_allclose(down.residuals, direct.residuals, atol=1e-12)
+
+
+def test_vectorised_bootstrap_equals_per_replicate_lstsq_loop(s3):
+    design, _ = s3
+    fitter = SubsetFitter(design)
+    cols = [design.term_names.index(t) for t in system_s3(1).true_terms] + [0, 4]
+    cols = sorted(cols)
+    fit = fitter.els(cols, tol=1e-9)
+    psi = design.matrix(fit.eps_in, fit.cols)
+    e = fit.residuals - fit.residuals.mean()
+    rng = np.random.default_rng(3)
+    idx = rng.integers(0, design.n_rows, size=(design.n_rows, 30), dtype=np.int32)
+    fast = bootstrap_replicates(fitter, fit, e, idx)
+    loop = np.column_stack(
+        [np.linalg.lstsq(psi, psi @ fit.theta + e[idx[:, b]], rcond=None)[0] for b in range(idx.shape[1])]
+    )
+    np.testing.assert_allclose(fast, loop, rtol=1e-9, atol=1e-12)
+    # the blocked, threaded product equals the one-block product exactly
+    blocks = [(b0, b0 + 10, np.ascontiguousarray(idx[:, b0 : b0 + 10])) for b0 in (0, 10, 20)]
+    one = fitter.resampled_product(fit, e, idx)
+    many = fitter.resampled_product(fit, e, blocks, block_rows=333, workers=3)
+    np.testing.assert_allclose(many, one, rtol=1e-12, atol=1e-14)
+
+
+def test_linearised_bootstrap_equals_its_per_replicate_formula(s3):
+    design, _ = s3
+    fitter = SubsetFitter(design)
+    cols = sorted(design.term_names.index(t) for t in system_s3(1).true_terms)
+    fit = fitter.els(cols, tol=1e-9)
+    tester = BootstrapTester(fitter, 40, 5, 0.01, 0.05, noise_regressors="linearized")
+    fast = tester.replicates(fit)
+    psi = design.matrix(fit.eps_in, fit.cols)
+    grad = pem_gradient(fitter, fit, psi)
+    e = tester.resampling_residuals(fit)
+    loop = np.column_stack(
+        [fit.theta + np.linalg.solve(psi.T @ grad, psi.T @ e[tester.idx[:, b]]) for b in range(40)]
+    )
+    np.testing.assert_allclose(fast, loop, rtol=1e-7, atol=1e-10)
+
+
+def test_pem_gradient_is_the_derivative_of_the_prediction_errors(s3):
+    design, _ = s3
+    fitter = SubsetFitter(design)
+    cols = sorted(design.term_names.index(t) for t in system_s3(1).true_terms)
+    fit = fitter.els(cols, tol=1e-12, max_iter=300)
+    terms = [design.terms[c] for c in cols]
+    from narmax.recursion import one_step_record
+
+    def errors(theta):
+        _, e = one_step_record(terms, theta, design.records[0], design.max_lag)
+        return e[design.max_lag :]
+
+    grad = pem_gradient(fitter, fit)
+    h = 1e-6
+    for j in range(len(cols)):
+        step = np.zeros(len(cols))
+        step[j] = h
+        num = -(errors(fit.theta + step) - errors(fit.theta - step)) / (2 * h)
+        np.testing.assert_allclose(grad[:, j], num, rtol=1e-4, atol=1e-6)
+    cov = els_unscaled_covariance(fitter, fit)
+    assert np.all(np.diag(cov) > 0)
+
+
+def test_f_thresholds_keep_f_out_below_f_in():
+    for n in (50, 500, 5000):
+        for p in (1, 5, 20):
+            for a_in in (1e-4, 0.01, 0.05):
+                for a_out in (a_in, 2 * a_in, 0.2):
+                    f_in, f_out = f_thresholds(a_in, a_out, n, p)
+                    assert f_out <= f_in
+
+
+def test_frols_error_reduction_ratios(s3):
+    design, _ = s3
+    res = select_structure(design, "frols", criterion="bic")
+    err = [h["statistic"] for h in res.history]
+    assert all(0 <= v <= 1 for v in err) and sum(err) <= 1
+    res_err = select_structure(design, "frols", criterion="err", err_tol=0.05)
+    assert res_err.n_terms <= res.n_terms + 5
+
+
+# --------------------------------------------------------------------------- determinism
+
+
+def test_same_seed_same_result(s3):
+    design, _ = s3
+    a = select_structure(design, "bootstrap", seed=11)
+    b = select_structure(design, "bootstrap", seed=11)
+    assert np.array_equal(a.selected, b.selected)
+    assert np.array_equal(a.els.theta, b.els.theta)
+    assert np.array_equal(a.ci_low, b.ci_low) and np.array_equal(a.ci_high, b.ci_high)
+    c = select_structure(design, "bootstrap", seed=12)
+    assert not np.array_equal(a.ci_low, c.ci_low)
+    seq = select_structure(design, "bootstrap", seed=np.random.SeedSequence(11))
+    assert np.array_equal(seq.ci_low, a.ci_low)
+
+
+_DETERMINISM_SCRIPT = """
+import json, warnings
+warnings.simplefilter("ignore")
+from narmax import Design, parse_spec
+from narmax.selection import select_structure
+from narmax.selection._known_systems import speed_system
+s = speed_system(4, n=6000)
+d = Design(parse_spec(s.spec).terms, s.record)
+r = select_structure(d, "bootstrap", seed=3)
+print(json.dumps({"terms": [int(i) for i in r.selected], "theta": [float(x).hex() for x in r.els.theta],
+                  "lo": [float(x).hex() for x in r.ci_low]}))
+"""
+
+
+def test_identical_results_whatever_the_number_of_threads():
+    outs = []
+    for threads in ("1", "2"):
+        env = dict(
+            os.environ, OPENBLAS_NUM_THREADS=threads, NARMAX_NUM_THREADS=threads, NUMBA_NUM_THREADS=threads
+        )
+        proc = subprocess.run(
+            [sys.executable, "-c", _DETERMINISM_SCRIPT],
+            capture_output=True,
+            text=True,
+            env=env,
+            timeout=120,
+            check=True,
+        )
+        outs.append(json.loads(proc.stdout.strip().splitlines()[-1]))
+    assert outs[0] == outs[1]
+
+
+# --------------------------------------------------------------------------- bad input
+
+
+@pytest.mark.parametrize("alpha", [0, 1, 1.5, -0.1, "x", None])
+def test_alpha_outside_unit_interval(s3, alpha):
+    design, _ = s3
+    with pytest.raises(ParameterError, match="alpha"):
+        select_structure(design, "ttest", alpha=alpha)
+
+
+def test_bootstrap_replicates_too_few(s3):
+    design, _ = s3
+    assert min_replicates(0.05) == 40
+    with pytest.raises(ParameterError, match="need at least 40"):
+        select_structure(design, "bootstrap", n_bootstrap=39)
+    select_structure(design, "bootstrap", n_bootstrap=40)
+    with pytest.raises(ParameterError, match="per-term level"):
+        select_structure(design, "bootstrap", interval="percentile")
+    with pytest.raises(ParameterError, match="n_bootstrap must be an integer"):
+        select_structure(design, "bootstrap", n_bootstrap=50.5)
+
+
+def test_forced_terms_must_be_candidates(s3):
+    design, _ = s3
+    with pytest.raises(ParameterError, match="not a candidate"):
+        select_structure(design, "bootstrap", forced=["u(n-7)"])
+    with pytest.raises(ParameterError, match="not a candidate"):
+        select_structure(design, "ttest", forced=[design.p])
+    with pytest.raises(ParameterError, match="not a valid term"):
+        select_structure(design, "ttest", forced=["u(n-"])
+
+
+@pytest.mark.parametrize("method", ["bootstrap", "ttest", "stepwise", "frols"])
+def test_forced_terms_are_kept(s3, method):
+    design, _ = s3
+    res = select_structure(design, method, forced=["1", Term.parse("z(n-2)")])
+    names = selected_names(design, res)
+    assert "1" in names and "z(n-2)" in names
+
+
+def test_unknown_options_and_methods(s3):
+    design, _ = s3
+    with pytest.raises(ParameterError, match="unknown option"):
+        select_structure(design, "bootstrap", colour="blue")
+    with pytest.raises(ParameterError, match="unknown structure-detection method"):
+        select_structure(design, "lasso")
+    with pytest.raises(ParameterError, match="removal"):
+        select_structure(design, "ttest", removal="some")
+
+
+def test_candidate_set_too_large_preselects_with_a_warning():
+    system = system_s4(0)
+    design = design_of(system)
+    with pytest.warns(SelectionWarning, match="pre-selects"):
+        res = select_structure(design, "bootstrap")
+    assert res.info["preselected"] is not None
+    assert res.history[0]["action"] == "preselect"
+    assert selected_names(design, res) == sorted(system.true_terms)
+
+
+def test_rank_deficient_candidates_preselect():
+    rng = np.random.default_rng(0)
+    u = rng.uniform(-1, 1, 400)
+    z = np.zeros(400)
+    for k in range(1, 400):
+        z[k] = 0.5 * z[k - 1] + u[k - 1] + rng.normal(0, 0.05)
+    terms = [Term.parse(t) for t in ["1", "u(n-1)", "z(n-1)", "u(n-2)", "u(n-1)^2"]]
+    design = Design(terms, Record(u, z))
+    # make the design rank deficient: a duplicated regressor under another name
+    design._fixed[:, 3] = design._fixed[:, 1]
+    with pytest.warns(SelectionWarning, match="rank deficient"):
+        res = select_structure(design, "ttest")
+    assert {"u(n-1)", "z(n-1)"} <= set(selected_names(design, res))
+
+
+@pytest.mark.parametrize("method", ["bootstrap", "ttest", "stepwise"])
+def test_everything_removed_gives_constant_only_model(method):
+    rng = np.random.default_rng(1)
+    u = rng.normal(size=600)
+    z = 3.0 + rng.normal(scale=1e-3, size=600)  # a constant plus tiny white noise: nothing else explains z
+    design = Design(parse_spec("poly:nu=2,nz=0,ne=0,degree=1,umin=1").terms, Record(u, z))
+    design_no_const = Design([Term.parse("u(n-1)"), Term.parse("u(n-2)")], Record(u, rng.normal(size=600)))
+    with pytest.warns(SelectionWarning, match="removed every term"):
+        res = select_structure(design_no_const, method)
+    assert res.n_terms == 0
+    res = select_structure(design, method)
+    assert selected_names(design, res) == ["1"]
+    z_null = rng.normal(size=600)
+    design_null = Design(parse_spec("poly:nu=2,nz=0,ne=0,degree=1,umin=1").terms, Record(u, z_null))
+    with pytest.warns(SelectionWarning, match="constant-only"):
+        res = select_structure(design_null, method)
+    assert selected_names(design_null, res) == ["1"]
+
+
+def test_stepwise_levels_and_guards(s3):
+    design, _ = s3
+    with pytest.warns(SelectionWarning, match="alpha_out"):
+        select_structure(design, "stepwise", alpha_in=0.05, alpha_out=0.01)
+    with pytest.raises(ParameterError, match="alpha_in"):
+        select_structure(design, "stepwise", alpha_in=2.0)
+    with pytest.warns(SelectionWarning, match="max_steps"):
+        res = select_structure(design, "stepwise", max_steps=2)
+    assert res.info["stopped"] == "max_steps"
+
+
+def test_stepwise_cycle_guard(monkeypatch, s3):
+    """A term that would enter and leave forever is caught by the visited-model guard."""
+    design, _ = s3
+    import narmax.selection.stepwise as sw
+
+    real = sw.f_thresholds
+    # an inconsistent pair of thresholds (F_out far above F_in) forces enter/leave cycling
+    monkeypatch.setattr(sw, "f_thresholds", lambda a_in, a_out, n, p: (real(a_in, a_out, n, p)[0], 1e12))
+    with pytest.warns(SelectionWarning, match="cycling"):
+        res = select_structure(design, "stepwise")
+    assert res.info["stopped"] == "cycling"
+
+
+def test_speed_system_structure_is_its_narmax_form():
+    system = speed_system(0, n=4000)
+    assert len(system.true_terms) == 10
+    design = design_of(system)
+    assert design.p == 27
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = select_structure(design, "ttest")
+    assert {"z(n-1)", "u(n-1)", "tanh[u(n-1)]"} <= set(selected_names(design, res))
+
+
+def test_explicit_q_is_orthonormal(s3):
+    design, _ = s3
+    fitter = SubsetFitter(design)
+    fit = fitter.els(np.arange(design.p), tol=1e-8)
+    q = fitter.explicit_q(fit)
+    np.testing.assert_allclose(q.T @ q, np.eye(fit.k), atol=1e-12)
+    psi = design.matrix(fit.eps_in, fit.cols)
+    np.testing.assert_allclose(psi[:, fit.pa], q @ fit.ra, atol=1e-10)
+    r = scipy.linalg.qr(psi[:, fit.pa], mode="r")[0][: fit.k]
+    np.testing.assert_allclose(np.abs(np.diag(r)), np.abs(np.diag(fit.ra)), rtol=1e-10)
