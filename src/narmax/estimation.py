@@ -416,15 +416,9 @@ def extended_least_squares(
 
 
 def _recursive_errors(design: Design, cols: np.ndarray, theta: np.ndarray) -> np.ndarray:
-    """One-step prediction errors of the model (columns ``cols``, coefficients ``theta``) on the design rows."""
-    from .recursion import one_step_record
+    from .recursion import design_prediction_errors
 
-    terms = [design.terms[c] for c in cols]
-    out = []
-    for r in design.records:
-        _, eps = one_step_record(terms, theta, r, design.max_lag)
-        out.append(eps[design.max_lag :])
-    return np.concatenate(out)
+    return design_prediction_errors(design, cols, theta)
 
 
 def _stagnated(changes: list[float], window: int) -> bool:

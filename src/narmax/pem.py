@@ -25,101 +25,121 @@ import numpy as np
 
 from .errors import ELSDivergenceError, RankDeficientError
 from .estimation import LSFit, lstsq_qr
-from .recursion import one_step_record
-from .regressors import Design, _atom_column, record_signals
+from .recursion import design_prediction_errors
+from .regressors import Design, _atom_column, _term_column, record_signals
 from .terms import BasisCall, Lagged
 
-__all__ = ["prediction_errors", "gradient", "gauss_newton"]
+__all__ = ["prediction_errors", "gradient", "gauss_newton", "filter_coefficients", "ar_filter"]
 
 
-def prediction_errors(design: Design, cols: np.ndarray, theta: np.ndarray) -> np.ndarray:
-    """Stacked one-step prediction errors of the sub-model on the design rows."""
-    terms = [design.terms[c] for c in cols]
-    out = []
-    for r in design.records:
-        _, eps = one_step_record(terms, theta, r, design.max_lag)
-        out.append(eps[design.max_lag :])
-    return np.concatenate(out)
+prediction_errors = design_prediction_errors
+
+
+def _term_derivative(term, lag: int, signals, start: int, stop: int, cache) -> np.ndarray | None:
+    """∂term(n)/∂e(n − lag) on rows start…stop−1 (None when the term does not depend on it)."""
+    total = None
+    factors = term.factors
+    for i, (atom, power) in enumerate(factors):
+        d = _atom_derivative(atom, lag, signals, start, stop, cache)
+        if d is None:
+            continue
+        v = _atom_column(atom, signals, start, stop, cache)
+        part = d * (power * v ** (power - 1)) if power > 1 else d.copy()
+        for j, (other, p2) in enumerate(factors):
+            if j != i:
+                part = part * _atom_column(other, signals, start, stop, cache) ** p2
+        total = part if total is None else total + part
+    return total
+
+
+def _atom_derivative(atom, lag: int, signals, start: int, stop: int, cache) -> np.ndarray | None:
+    if isinstance(atom, Lagged):
+        if atom.signal == "e" and atom.lag == lag:
+            return np.ones(stop - start)
+        return None
+    assert isinstance(atom, BasisCall)
+    inner_d = _term_derivative(atom.inner, lag, signals, start, stop, cache)
+    if inner_d is None:
+        return None
+    x = _term_column(atom.inner, signals, start, stop, cache)
+    h = 1e-6 * np.maximum(1.0, np.abs(x))
+    f = atom.basis.func
+    slope = (np.asarray(f(x + h, atom.param), float) - np.asarray(f(x - h, atom.param), float)) / (2.0 * h)
+    return slope * inner_d
+
+
+def filter_coefficients(
+    design: Design, cols: np.ndarray, theta: np.ndarray, eps: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """a_k(n) = Σ_j θ_j ∂ψ_j(n)/∂e(n − k) over the noise terms of the sub-model ``cols``.
+
+    Parameters
+    ----------
+    design : Design
+        Candidate terms and records.
+    cols : sequence of int
+        Columns of the sub-model, in the order of ``theta``.
+    theta : ndarray
+        Coefficients.
+    eps : ndarray, shape (n_rows,)
+        Prediction errors the noise regressors are built from.
+
+    Returns
+    -------
+    lags : ndarray of int
+        The e-lags k that occur.
+    a : ndarray, shape (len(lags), n_rows)
+    """
+    noise = [(int(c), float(th)) for c, th in zip(cols, theta, strict=True) if design.noise_mask[c]]
+    lags = sorted({lag for c, _ in noise for lag in range(1, design.terms[c].max_lag("e") + 1)})
+    a = np.zeros((len(lags), design.n_rows))
+    if not noise:
+        return np.array(lags, dtype=int), a
+    padded = design.pad_errors(eps)
+    for r, e_full, lo, hi in zip(design.records, padded, design.offsets[:-1], design.offsets[1:], strict=True):
+        sig = record_signals(r, e_full)
+        cache: dict = {}
+        for li, lag in enumerate(lags):
+            for c, th in noise:
+                d = _term_derivative(design.terms[c], lag, sig, design.max_lag, r.n_samples, cache)
+                if d is not None:
+                    a[li, lo:hi] += th * d
+    return np.array(lags, dtype=int), a
 
 
 @numba.njit(cache=True)
-def _filter_gradient(neg_psi, dcoef, lags):
-    """g(n) = −ψ(n) − Σ_l D_l(n) g(n − l), rows in order, zero before the first row."""
-    n_rows, p = neg_psi.shape
-    g = np.empty_like(neg_psi)
-    for n in range(n_rows):
-        for k in range(p):
-            acc = neg_psi[n, k]
-            for i in range(lags.shape[0]):
-                lag = lags[i]
-                if n - lag >= 0:
-                    acc -= dcoef[n, i] * g[n - lag, k]
-            g[n, k] = acc
-    return g
-
-
-def _derivatives(design: Design, cols, theta, e_full, r, lags: list[int]) -> np.ndarray:
-    """D_l(n) for one record: Σ_j θ_j ∂ψ_j(n)/∂ε(n−l) on rows max_lag…N−1."""
-    start, stop = design.max_lag, r.n_samples
-    sig = record_signals(r, e_full)
-    cache: dict = {}
-    out = np.zeros((stop - start, len(lags)))
-    pos = {lag: i for i, lag in enumerate(lags)}
-    for c, th in zip(cols, theta, strict=True):
-        term = design.terms[c]
-        if not term.is_noise or th == 0:
-            continue
-        factors = term.factors
-        cols_f = [_atom_column(a, sig, start, stop, cache) ** p for a, p in factors]
-        for i, (atom, power) in enumerate(factors):
-            if "e" not in atom.signals:
-                continue
-            rest = np.ones(stop - start)
-            for k, colk in enumerate(cols_f):
-                if k != i:
-                    rest = rest * colk
-            if isinstance(atom, Lagged):
-                base = _atom_column(atom, sig, start, stop, cache)
-                d = power * base ** (power - 1) * rest
-                out[:, pos[atom.lag]] += th * d
-                continue
-            assert isinstance(atom, BasisCall)
-            inner = atom.inner.factors
-            if len(inner) != 1 or not isinstance(inner[0][0], Lagged):
-                continue  # derivative through a composite basis argument is not propagated
-            lag_atom, q = inner[0]
-            v = _atom_column(lag_atom, sig, start, stop, cache)
-            x = v**q
-            h = 1e-6 * (1.0 + np.abs(x))
-            f = atom.basis.func
-            fprime = (f(x + h, atom.param) - f(x - h, atom.param)) / (2 * h)
-            big_f = _atom_column(atom, sig, start, stop, cache)
-            d = power * big_f ** (power - 1) * fprime * q * v ** (q - 1) * rest
-            out[:, pos[lag_atom.lag]] += th * d
+def ar_filter(psi, lags, a, offsets):  # pragma: no cover - compiled
+    """out(n) = psi(n) − Σ_k a_k(n) out(n − lag_k), restarted at every record (pre-sample terms 0)."""
+    n, k = psi.shape
+    out = np.empty_like(psi)
+    for r in range(offsets.shape[0] - 1):
+        lo = offsets[r]
+        hi = offsets[r + 1]
+        for i in range(lo, hi):
+            for j in range(k):
+                out[i, j] = psi[i, j]
+            for li in range(lags.shape[0]):
+                m = i - lags[li]
+                if m < lo:
+                    continue
+                c = a[li, i]
+                if c != 0.0:
+                    for j in range(k):
+                        out[i, j] -= c * out[m, j]
     return out
 
 
 def gradient(design: Design, cols: np.ndarray, theta: np.ndarray, eps: np.ndarray) -> np.ndarray:
-    """The gradient matrix G = ∂ε/∂θ (n_rows × len(cols)) at θ with prediction errors ``eps``."""
+    """The gradient matrix G = ∂ε/∂θ (n_rows × len(cols)) at θ with prediction errors ``eps``.
+
+    G = −Ψ̃ with Ψ̃(n) = Ψ(n) − Σ_k a_k(n) Ψ̃(n − k) (:func:`filter_coefficients`).
+    """
     psi = design.matrix(eps, cols)
-    lags = sorted({a.lag for c in cols for a in _e_lagged_atoms(design.terms[c])})
-    if not lags:
+    lags, a = filter_coefficients(design, cols, theta, eps)
+    if lags.size == 0:
         return -psi
-    padded = design.pad_errors(eps)
-    g = np.empty_like(psi)
-    lag_arr = np.asarray(lags, dtype=np.int64)
-    for r, e_full, lo, hi in zip(design.records, padded, design.offsets[:-1], design.offsets[1:], strict=True):
-        dcoef = _derivatives(design, cols, theta, e_full, r, lags)
-        g[lo:hi] = _filter_gradient(np.ascontiguousarray(-psi[lo:hi]), dcoef, lag_arr)
-    return g
-
-
-def _e_lagged_atoms(term):
-    for atom, _ in term.factors:
-        if isinstance(atom, Lagged) and atom.signal == "e":
-            yield atom
-        elif isinstance(atom, BasisCall):
-            yield from _e_lagged_atoms(atom.inner)
+    offsets = np.asarray(design.offsets, dtype=np.int64)
+    return -ar_filter(np.ascontiguousarray(psi), lags.astype(np.int64), a, offsets)
 
 
 def _spectral_radius(design: Design, cols: np.ndarray, theta: np.ndarray, signal: str) -> float:

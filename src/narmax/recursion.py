@@ -21,7 +21,7 @@ from .data import Record
 from .regressors import _term_column, record_signals
 from .terms import Lagged, Term
 
-__all__ = ["one_step_record", "free_run_record"]
+__all__ = ["one_step_record", "free_run_record", "design_prediction_errors"]
 
 
 @numba.njit(cache=True)
@@ -169,3 +169,28 @@ def free_run_record(terms: Sequence[Term], theta: np.ndarray, record: Record, st
     """
     pred, _ = _run(terms, theta, record, start, "z")
     return pred
+
+
+def design_prediction_errors(design, columns, theta: np.ndarray) -> np.ndarray:
+    """One-step prediction errors of the sub-model ``columns`` of a :class:`~narmax.regressors.Design`.
+
+    Parameters
+    ----------
+    design : Design
+        Candidate terms and records.
+    columns : sequence of int
+        Columns of the sub-model, in the order of ``theta``.
+    theta : ndarray
+        Coefficients.
+
+    Returns
+    -------
+    ndarray, shape (design.n_rows,)
+        The errors on the design's rows, records stacked (pre-sample errors zero).
+    """
+    terms = [design.terms[c] for c in columns]
+    out = []
+    for r in design.records:
+        _, eps = one_step_record(terms, theta, r, design.max_lag)
+        out.append(eps[design.max_lag :])
+    return np.concatenate(out)

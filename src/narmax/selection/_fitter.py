@@ -541,15 +541,9 @@ class SubsetFitter:
         return fit
 
     def _recursive(self, cols: np.ndarray, theta: np.ndarray) -> np.ndarray:
-        from ..recursion import one_step_record
+        from ..recursion import design_prediction_errors
 
-        design = self.design
-        terms = [design.terms[c] for c in cols]
-        out = []
-        for r in design.records:
-            _, e = one_step_record(terms, theta, r, design.max_lag)
-            out.append(e[design.max_lag :])
-        return np.concatenate(out)
+        return design_prediction_errors(self.design, cols, theta)
 
     # ------------------------------------------------------------------ bases for bootstrap
     def resampled_product(

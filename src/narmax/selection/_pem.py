@@ -19,103 +19,32 @@ Without noise terms Ψ̃ = Ψ and M = R: both reduce to the paper's formulas.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
-from ..regressors import _term_column, record_signals
-from ..terms import BasisCall, Lagged, Term
+from ..pem import ar_filter
+from ..pem import filter_coefficients as core_filter_coefficients
 from ._fitter import SubsetFit, SubsetFitter
 
 __all__ = ["pem_gradient", "els_factor", "filter_coefficients", "els_unscaled_covariance"]
 
 
-def _atom_value(atom, signals, start, stop, cache) -> np.ndarray:
-    return _term_column(Term(((atom, 1),)), signals, start, stop, cache)
-
-
-def _term_derivative(term: Term, lag: int, signals, start: int, stop: int, cache) -> np.ndarray | None:
-    """∂term(n)/∂e(n − lag) on rows start…stop−1 (None when the term does not depend on it)."""
-    total = None
-    factors = term.factors
-    for i, (atom, power) in enumerate(factors):
-        d = _atom_derivative(atom, lag, signals, start, stop, cache)
-        if d is None:
-            continue
-        v = _atom_value(atom, signals, start, stop, cache)
-        part = d * (power * v ** (power - 1)) if power > 1 else d.copy()
-        for j, (other, p2) in enumerate(factors):
-            if j != i:
-                part = part * _atom_value(other, signals, start, stop, cache) ** p2
-        total = part if total is None else total + part
-    return total
-
-
-def _atom_derivative(atom, lag: int, signals, start: int, stop: int, cache) -> np.ndarray | None:
-    if isinstance(atom, Lagged):
-        if atom.signal == "e" and atom.lag == lag:
-            return np.ones(stop - start)
-        return None
-    assert isinstance(atom, BasisCall)
-    inner_d = _term_derivative(atom.inner, lag, signals, start, stop, cache)
-    if inner_d is None:
-        return None
-    x = _term_column(atom.inner, signals, start, stop, cache)
-    h = 1e-6 * np.maximum(1.0, np.abs(x))
-    f = atom.basis.func
-    slope = (np.asarray(f(x + h, atom.param), float) - np.asarray(f(x - h, atom.param), float)) / (2.0 * h)
-    return slope * inner_d
-
-
 def filter_coefficients(fitter: SubsetFitter, fit: SubsetFit) -> tuple[np.ndarray, np.ndarray]:
-    """a_k(n) = Σ_j θ_j ∂ψ_j(n)/∂e(n − k) over the noise terms of ``fit``.
+    """a_k(n) = Σ_j θ_j ∂ψ_j(n)/∂e(n − k) over the noise terms of ``fit`` (see :func:`narmax.pem.filter_coefficients`).
+
+    Parameters
+    ----------
+    fitter : SubsetFitter
+        The fitter of the design.
+    fit : SubsetFit
+        The sub-model fit.
 
     Returns
     -------
     lags : ndarray of int
-        The e-lags k that occur.
     a : ndarray, shape (len(lags), n_rows)
     """
-    design = fitter.design
-    noise = [(int(c), float(th)) for c, th in zip(fit.cols, fit.theta, strict=True) if fitter.noise_mask[c]]
-    lags = sorted({lag for c, _ in noise for lag in range(1, design.terms[c].max_lag("e") + 1)})
-    a = np.zeros((len(lags), fitter.n))
-    if not noise:
-        return np.array(lags, dtype=int), a
     eps = fit.eps_in if fit.eps_in is not None else fit.prediction_errors
-    padded = design.pad_errors(eps)
-    for r, e_full, lo, hi in zip(
-        design.records, padded, design.offsets[:-1], design.offsets[1:], strict=True
-    ):
-        sig = record_signals(r, e_full)
-        cache: dict = {}
-        for li, lag in enumerate(lags):
-            for c, th in noise:
-                d = _term_derivative(design.terms[c], lag, sig, design.max_lag, r.n_samples, cache)
-                if d is not None:
-                    a[li, lo:hi] += th * d
-    return np.array(lags, dtype=int), a
-
-
-@numba.njit(cache=True)
-def _ar_filter(psi, lags, a, offsets):  # pragma: no cover - compiled
-    """out(n) = psi(n) − Σ_k a_k(n) out(n − lag_k), restarted at every record (pre-sample terms 0)."""
-    n, k = psi.shape
-    out = np.empty_like(psi)
-    for r in range(offsets.shape[0] - 1):
-        lo = offsets[r]
-        hi = offsets[r + 1]
-        for i in range(lo, hi):
-            for j in range(k):
-                out[i, j] = psi[i, j]
-            for li in range(lags.shape[0]):
-                m = i - lags[li]
-                if m < lo:
-                    continue
-                c = a[li, i]
-                if c != 0.0:
-                    for j in range(k):
-                        out[i, j] -= c * out[m, j]
-    return out
+    return core_filter_coefficients(fitter.design, fit.cols, fit.theta, eps)
 
 
 def pem_gradient(fitter: SubsetFitter, fit: SubsetFit, psi: np.ndarray | None = None) -> np.ndarray:
@@ -126,7 +55,7 @@ def pem_gradient(fitter: SubsetFitter, fit: SubsetFit, psi: np.ndarray | None = 
     if lags.size == 0:
         return psi
     offsets = np.asarray(fitter.design.offsets, dtype=np.int64)
-    return _ar_filter(np.ascontiguousarray(psi), lags.astype(np.int64), a, offsets)
+    return ar_filter(np.ascontiguousarray(psi), lags.astype(np.int64), a, offsets)
 
 
 def els_factor(fitter: SubsetFitter, fit: SubsetFit, q: np.ndarray | None = None) -> np.ndarray | None:
