@@ -32,6 +32,7 @@ __all__ = [
     "extended_least_squares",
     "check_alpha",
     "ConvergenceWarning",
+    "stalled",
 ]
 
 
@@ -369,7 +370,7 @@ def extended_least_squares(
     limit = 1e6 * max(float(y @ y), np.finfo(float).tiny)
     changes: list[float] = []
     converged = False
-    stalled = False
+    stopped_stalled = False
     els_limit = min(max_iter, auto_switch) if refine == "auto" else max_iter
     fit = None
     for it in range(1, els_limit + 1):
@@ -391,8 +392,8 @@ def extended_least_squares(
         if change < tol:
             converged = True
             break
-        if _stagnated(changes, stall_window):
-            stalled = True
+        if stalled(changes, stall_window):
+            stopped_stalled = True
             break
     if refine == "pem" or (refine == "auto" and not converged):
         try:
@@ -405,7 +406,7 @@ def extended_least_squares(
             if not np.isfinite(float(eps @ eps)):
                 raise
     if not converged and warn:
-        why = f"stalled after {it} iterations" if stalled else f"did not converge in {max_iter} iterations"
+        why = f"stalled after {it} iterations" if stopped_stalled else f"did not converge in {max_iter} iterations"
         warnings.warn(
             f"extended least squares {why} "
             f"(last relative residual change {changes[-1]:.2e} >= tol {tol:g})",
@@ -421,8 +422,16 @@ def _recursive_errors(design: Design, cols: np.ndarray, theta: np.ndarray) -> np
     return design_prediction_errors(design, cols, theta)
 
 
-def _stagnated(changes: list[float], window: int) -> bool:
-    """True when the last ``window`` relative changes made no real progress on the ones before."""
+def stalled(changes: list[float], window: int) -> bool:
+    """True when the last ``window`` relative ELS changes made no real progress on the ones before.
+
+    Parameters
+    ----------
+    changes : list of float
+        Relative residual change of every iteration so far.
+    window : int
+        Iterations compared (0 disables the test).
+    """
     if window <= 0 or len(changes) < 2 * window:
         return False
     return min(changes[-window:]) >= 0.5 * min(changes[:-window])

@@ -36,7 +36,7 @@ import scipy.linalg
 from scipy.linalg.lapack import dgeqrf as _dgeqrf
 
 from ..errors import ELSDivergenceError, ParameterError, RankDeficientError
-from ..estimation import ConvergenceWarning, ELSResult, LSFit
+from ..estimation import ConvergenceWarning, ELSResult, LSFit, stalled
 from ..regressors import Design, _term_column, record_signals
 from ._threads import worker_count
 
@@ -146,11 +146,12 @@ class SubsetFitter:
         :func:`narmax.estimation.extended_least_squares`).
     """
 
-    def __init__(self, design: Design, residuals: str = "regression") -> None:
+    def __init__(self, design: Design, residuals: str = "regression", stall_window: int = 8) -> None:
         if residuals not in ("regression", "recursive"):
             raise ParameterError(f"residuals must be 'regression' or 'recursive', got {residuals!r}")
         self.design = design
         self.residual_mode = residuals
+        self.stall_window = int(stall_window)  # ELS stops early when it oscillates (estimation.stalled)
         self.y = design.target
         self.n = design.n_rows
         self.names = design.term_names
@@ -525,10 +526,13 @@ class SubsetFitter:
             if change < tol:
                 converged = True
                 break
+            if stalled(changes, self.stall_window):
+                break
         assert fit is not None
         if not converged and warn:
+            why = f"stalled after {it} iterations" if it < max_iter else f"did not converge in {max_iter} iterations"
             warnings.warn(
-                f"extended least squares did not converge in {max_iter} iterations "
+                f"extended least squares {why} "
                 f"(last relative residual change {changes[-1]:.2e} >= tol {tol:g})",
                 ConvergenceWarning,
                 stacklevel=2,

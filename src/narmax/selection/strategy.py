@@ -167,9 +167,10 @@ def run_backward(
     else:
         sig = outcome.significance
         if not fit.converged:
+            n_it = len(fit.changes)
+            why = f"stalled after {n_it}" if n_it < els_kw["max_iter"] else f"did not converge in {n_it}"
             warnings.warn(
-                f"{method}: extended least squares of the final model did not converge in "
-                f"{els_kw['max_iter']} "
+                f"{method}: extended least squares of the final model {why} "
                 f"iterations (last relative residual change {fit.changes[-1]:.2e} >= tol {els_kw['tol']:g})",
                 ConvergenceWarning,
                 stacklevel=4,
