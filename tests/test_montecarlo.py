@@ -43,7 +43,7 @@ FAST_METHODS = ["none"] + [m for m in ("ttest",) if m in REGISTERED]
 
 
 def small_config(**kw: Any) -> MonteCarloConfig:
-    base: dict[str, Any] = {"system": "billings", "snr_db": [None, 10.0], "n": [150, 300], "runs": 3,
+    base: dict[str, Any] = {"system": "poly-a", "snr_db": [None, 10.0], "n": [150, 300], "runs": 3,
                             "methods": FAST_METHODS, "seed": 11}
     base.update(kw)
     return MonteCarloConfig(**base)
@@ -104,6 +104,9 @@ def test_defaults_reproduce_the_paper_protocol() -> None:
     assert len(cfg.candidate_set) == 27 and cfg.candidates == PAPER_CANDIDATES
     assert len(cfg.true_terms) == 16 and not cfg.missing_true_terms
     assert cfg.n_tasks == 3200
+    assert cfg.levels == "paper"  # every term tested at the 95 % level, as in Sec. VI
+    assert cfg.method_options == {m: {"correction": "none"} for m in DEFAULT_METHODS}
+    assert MonteCarloConfig(levels="library").method_options == {}
 
 
 @pytest.mark.parametrize(
@@ -127,9 +130,10 @@ def test_defaults_reproduce_the_paper_protocol() -> None:
         ({"n_bootstrap": 0}, "n_bootstrap"),
         ({"seed": -1}, "seed"),
         ({"system": "nope"}, "unknown system"),
-        ({"n": [20]}, "too short"),
+        ({"n": [15]}, "too short"),
         ({"method_options": {"bootstrap": {}}}, "does not run"),
         ({"candidates": "poly:nu=2"}, "nz"),
+        ({"levels": "strict"}, "levels"),
     ],
 )
 def test_bad_config(kwargs: dict[str, Any], match: str) -> None:
@@ -141,7 +145,7 @@ def test_config_dict_and_tasks() -> None:
     cfg = small_config()
     d = cfg.to_dict()
     json.dumps(d)  # JSON-able
-    assert d["system"]["name"] == "billings" and d["candidates"]["spec"] == cfg.candidates
+    assert d["system"]["name"] == "poly-a" and d["candidates"]["spec"] == cfg.candidates
     assert d["system"]["true_terms"] == cfg.true_terms
     tasks = cfg.tasks()
     assert len(tasks) == cfg.n_tasks == 12
@@ -156,6 +160,10 @@ def test_config_dict_and_tasks() -> None:
     assert arg["seed"] == TaskSeed(11, (1, 0, 2))
     np.testing.assert_array_equal(arg["seed"].seed_sequence().generate_state(4), ref.generate_state(4))
     assert cfg.missing_true_terms == []
+    if "ttest" in cfg.methods:
+        assert cfg.method_options["ttest"] == {"correction": "none"}
+        own = small_config(levels="library", method_options={"ttest": {"removal": "all"}}).method_options
+        assert own == {"ttest": {"removal": "all"}}
     assert small_config(candidates="poly:nu=1,nz=1,ne=0,degree=1,umin=1").missing_true_terms
 
 
@@ -163,7 +171,9 @@ def test_config_dict_and_tasks() -> None:
 
 
 def test_realizations_are_unique_and_shared_by_all_methods(tmp_path: Path, test_methods: None) -> None:
-    cfg = small_config(methods=["none", "oracle"], method_options={"oracle": {"terms": small_config().true_terms}})
+    truth = small_config(system="billings").true_terms
+    cfg = small_config(system="billings", runs=2, methods=["none", "oracle"],
+                       method_options={"oracle": {"terms": truth}})
     run_montecarlo(cfg, store_path=str(tmp_path / "s.db"), progress=False)
     stored = payloads_without_timing(tmp_path / "s.db")
     system = get_system("billings")
@@ -295,7 +305,8 @@ def test_foreign_store_is_refused_and_left_intact(tmp_path: Path) -> None:
     path = tmp_path / "s.db"
     run_montecarlo(small_config(), store_path=str(path), progress=False, max_tasks=4)
     before = payloads_without_timing(path)
-    for other in (small_config(seed=12), small_config(runs=4), small_config(alpha=0.01), small_config(n=[150])):
+    for other in (small_config(seed=12), small_config(methods=["none", "stepwise"]), small_config(alpha=0.01),
+                  small_config(n=[150]), small_config(snr_db=[10.0, None]), small_config(n_bootstrap=50)):
         with pytest.raises(StoreError, match="different configuration"):
             run_montecarlo(other, store_path=str(path), progress=False)
     ResultStore(tmp_path / "o.db", {"x": 1}, "other").close()
@@ -304,6 +315,34 @@ def test_foreign_store_is_refused_and_left_intact(tmp_path: Path) -> None:
     assert payloads_without_timing(path) == before
     with ResultStore(path) as store:
         store.check()
+
+
+def test_code_changes_are_detected(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    path = str(tmp_path / "s.db")
+    run_montecarlo(small_config(), store_path=path, progress=False, max_tasks=2)
+    (key, arg), *_ = small_config().tasks()
+    with pytest.raises(NarmaxError, match="different narmax code"):
+        mc.realization_task(dict(arg, code="0" * 64))  # a worker with other code refuses to compute
+    monkeypatch.setattr(mc, "code_fingerprint", lambda: "f" * 64)  # as if the selection code had changed
+    with pytest.raises(StoreError, match="code.fingerprint"):
+        run_montecarlo(small_config(), store_path=path, progress=False)
+    # summarising only is still possible (read-only), with a note
+    s = run_montecarlo(small_config(), store_path=path, progress=False, max_tasks=0)
+    assert s["tasks"]["done"] == 2 and any("other narmax code" in w for w in s["warnings"])
+    assert s["config"]["code"]["fingerprint"] != "f" * 64  # reports the code that computed the results
+    with pytest.raises(StoreError, match="differs in: seed"):
+        run_montecarlo(small_config(seed=99), store_path=path, progress=False, max_tasks=0)
+
+
+def test_store_extends_to_more_runs_and_summarises_fewer(tmp_path: Path) -> None:
+    path = str(tmp_path / "s.db")
+    run_montecarlo(small_config(runs=2), store_path=path, progress=False)
+    more = run_montecarlo(small_config(runs=3), store_path=path, progress=False)
+    assert more["timing"]["tasks_run"] == 4  # only run 2 of each cell is new
+    assert reproducible_part(more) == reproducible_part(run_montecarlo(small_config(runs=3), progress=False))
+    fewer = run_montecarlo(small_config(runs=1), store_path=path, progress=False)
+    assert fewer["timing"]["tasks_run"] == 0 and fewer["tasks"] == {"total": 4, "done": 4}
+    assert reproducible_part(fewer) == reproducible_part(run_montecarlo(small_config(runs=1), progress=False))
 
 
 def test_unreachable_scheduler_fails_within_seconds(tmp_path: Path) -> None:
@@ -315,7 +354,7 @@ def test_unreachable_scheduler_fails_within_seconds(tmp_path: Path) -> None:
     with pytest.raises(ParameterError, match="max_tasks"):
         run_montecarlo(small_config(), max_tasks=-1, progress=False)
     with pytest.raises(ParameterError, match="MonteCarloConfig"):
-        run_montecarlo({"system": "billings"}, progress=False)  # type: ignore[arg-type]
+        run_montecarlo({"system": "poly-a"}, progress=False)  # type: ignore[arg-type]
 
 
 # -- reports -----------------------------------------------------------------------------------------------------
@@ -324,7 +363,7 @@ def test_unreachable_scheduler_fails_within_seconds(tmp_path: Path) -> None:
 def test_reports(tmp_path: Path) -> None:
     s = run_montecarlo(small_config(), progress=False)
     text = format_table(s)
-    assert "billings" in text and "stated" in text and "10 dB" in text and "complete" in text
+    assert "poly-a" in text and "stated" in text and "10 dB" in text and "complete" in text
     rows = list(csv.DictReader(io.StringIO(rates_csv(s))))
     assert len(rows) == len(s["rates"])
     assert {"method", "snr_db", "n", "runs", "exact", "over", "under"} <= set(rows[0])
@@ -366,6 +405,9 @@ def test_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
         (["--seed", "4"], "different configuration"),  # same store, other seed
         (["--plot", str(tmp_path / "f.xyz")], "unknown figure format"),
         (["--json", str(tmp_path / "missing" / "s.json")], "does not exist"),
+        (["--method-option", "ttest"], "METHOD:KEY=VALUE"),
+        (["--method-option", "frols:x=1"], "does not run method"),
+        (["--method-option", "none:bogus=1", "--out", str(tmp_path / "o.db")], "bogus"),  # the method refuses it
     ]
     for extra, message in bad:
         assert main([*args, *extra]) == 2, extra
@@ -427,3 +469,29 @@ def test_polynomial_systems_follow_their_equations(name: str) -> None:
         w = np.random.default_rng(np.random.SeedSequence(2).spawn(2)[1]).standard_normal(20000)
         std = math.sqrt(np.var(y0) / 10.0)
         np.testing.assert_allclose(innovation, std * w[design.max_lag:], atol=1e-12)
+
+
+def test_public_api_is_documented() -> None:
+    import inspect
+
+    from narmax.studies import montecarlo_cli
+    from narmax.systems import benchmarks
+
+    for module in (mc, montecarlo_cli, benchmarks):
+        for name in module.__all__:
+            obj = getattr(module, name)
+            if not (inspect.isfunction(obj) or inspect.isclass(obj)):
+                continue
+            if hasattr(obj, "callback"):  # the click command: documented by --help
+                continue
+            doc = inspect.getdoc(obj) or ""
+            assert len(doc.splitlines()[0]) > 5, f"{module.__name__}.{name} has no docstring"
+            target = obj.__init__ if inspect.isclass(obj) else obj
+            if target is object.__init__ or hasattr(obj, "_fields"):
+                continue
+            params = [p for p in inspect.signature(target).parameters if p not in ("self", "cls", "kwargs")]
+            if params:
+                assert "Parameters\n----------" in doc, f"{module.__name__}.{name}: no Parameters section"
+                section = doc.split("Parameters\n----------", 1)[1].split("\n\n" + "Returns", 1)[0]
+                missing = [p for p in params if p not in section]
+                assert not missing, f"{module.__name__}.{name}: parameters {missing} are not documented"

@@ -29,7 +29,9 @@ Durability
 ----------
 With a store (:class:`~narmax.studies.store.ResultStore`), each finished realization is committed as soon as
 it arrives; rerunning the same configuration computes only what is missing, and a store written by another
-configuration (system, grids, methods, levels, seed, candidates, …) is refused.  Tasks are ordered run-major
+configuration (system, grids, methods, levels, seed, candidates, …) is refused.  The number of runs is not part
+of a store's identity (:meth:`MonteCarloConfig.store_identity`): realization ``r`` does not depend on it, so a
+study can be extended with more runs, or summarised with fewer, from the same store.  Tasks are ordered run-major
 (all cells of run 0, then run 1, …), so a study interrupted at any point — or limited with ``max_tasks`` —
 holds about the same number of runs in every cell, and its partial summary is meaningful.
 """
@@ -52,7 +54,7 @@ from typing import Any
 import numpy as np
 
 from ..candidates import CandidateSet, parse_spec
-from ..errors import NarmaxError, ParameterError
+from ..errors import NarmaxError, ParameterError, StoreError
 from ..estimation import check_alpha
 from ..regressors import Design
 from ..selection import method_names, select_structure
@@ -66,6 +68,7 @@ __all__ = [
     "ENGINE_VERSION",
     "OUTCOMES",
     "DEFAULT_METHODS",
+    "LEVELS",
     "MonteCarloConfig",
     "classify",
     "realization_task",
@@ -77,6 +80,7 @@ __all__ = [
     "frequencies_csv",
     "plot_rates",
     "load_results",
+    "code_fingerprint",
 ]
 
 #: ``kind`` recorded in the result store.
@@ -87,6 +91,12 @@ ENGINE_VERSION = 1
 OUTCOMES = ("exact", "over", "under", "failed")
 #: The paper's three methods (Sec. VI).
 DEFAULT_METHODS = ("bootstrap", "ttest", "stepwise")
+#: ``levels`` settings: ``"paper"`` tests every term at ``alpha`` (Sec. VI: "each parameter was tested for
+#: significance at the 95% confidence level"), ``"library"`` keeps each method's own default (the selection
+#: methods default to a Bonferroni level ``alpha / m``).
+LEVELS = ("paper", "library")
+#: Methods that take the ``correction`` option and the value that gives the paper's per-term level.
+_PAPER_LEVEL_OPTIONS = {m: {"correction": "none"} for m in ("bootstrap", "ttest", "stepwise")}
 
 _SEED_SCHEME = (
     "realization (i_snr, j_n, r) uses SeedSequence(seed).spawn(S)[i].spawn(N)[j].spawn(R)[r]; "
@@ -95,6 +105,47 @@ _SEED_SCHEME = (
 
 
 # ============================================================================ configuration
+
+
+#: Modules whose code determines a realization's result; their source is fingerprinted (see ``code_fingerprint``).
+_RESULT_MODULES = ("data.py", "terms.py", "candidates.py", "regressors.py", "estimation.py", "recursion.py",
+                   "selection", "systems")
+
+
+def code_fingerprint() -> str:
+    """SHA-256 of the source of every narmax module that determines a realization's result.
+
+    The selection methods, estimation, regressors, term algebra and simulated systems (not the reports or the
+    CLI), read when this module is imported — i.e. the code this process has loaded.  It is part of a study's
+    configuration, so a store is never resumed with different code, and every worker checks that it runs the
+    code the study was configured with.
+
+    Returns
+    -------
+    str
+        64 hexadecimal digits.
+    """
+    return _CODE_FINGERPRINT
+
+
+def _compute_fingerprint() -> str:
+    import hashlib
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    digest = hashlib.sha256()
+    for name in _RESULT_MODULES:
+        path = root / name
+        files = sorted(path.rglob("*.py")) if path.is_dir() else [path]
+        for f in files:
+            digest.update(str(f.relative_to(root)).encode())
+            digest.update(b"\0")
+            digest.update(f.read_bytes())
+            digest.update(b"\0")
+    return digest.hexdigest()
+
+
+_CODE_FINGERPRINT = _compute_fingerprint()
 
 
 def _canonical_term(text: str) -> str:
@@ -137,7 +188,11 @@ class MonteCarloConfig:
     seed : int, default 0
         Study seed (non-negative).
     method_options : mapping, optional
-        ``{method: {option: value}}`` passed to :func:`narmax.select_structure`.
+        ``{method: {option: value}}`` passed to :func:`narmax.select_structure` (they override ``levels``).
+    levels : {"paper", "library"}, default "paper"
+        ``"paper"``: every term is tested at ``alpha`` as in Sec. VI (``correction="none"`` for bootstrap,
+        ttest and stepwise); ``"library"``: each method's default (a Bonferroni level ``alpha / m``).
+        After construction ``method_options`` holds the resolved options of every method.
 
     Raises
     ------
@@ -158,6 +213,7 @@ class MonteCarloConfig:
     candidates: str | None = None
     seed: int = 0
     method_options: Mapping[str, Mapping[str, Any]] | None = field(default=None)
+    levels: str = "paper"
 
     def __post_init__(self) -> None:
         sys_obj = get_system(self.system)
@@ -175,7 +231,16 @@ class MonteCarloConfig:
             raise ParameterError(f"candidates must be a candidate-set spec string, got {spec!r}")
         cset = _candidate_set(spec.strip())
         set_("candidates", cset.spec)
-        set_("method_options", _check_method_options(self.method_options, self.methods))
+        if self.levels not in LEVELS:
+            raise ParameterError(f"levels must be one of {', '.join(LEVELS)}, got {self.levels!r}")
+        user = _check_method_options(self.method_options, self.methods)
+        resolved = {}
+        for m in self.methods:
+            opts = dict(_PAPER_LEVEL_OPTIONS.get(m, {})) if self.levels == "paper" else {}
+            opts.update(user.get(m, {}))
+            if opts:
+                resolved[m] = dict(sorted(opts.items()))
+        set_("method_options", resolved)
         min_n = max(sys_obj.min_samples, cset.max_lag() + len(cset) + 2)
         short = [n for n in self.n if n < min_n]
         if short:
@@ -238,8 +303,7 @@ class MonteCarloConfig:
         str
             The key.
         """
-        width = max(4, len(str(self.runs - 1)))
-        return f"snr={_snr_label(snr_db)}/n={n}/run={run:0{width}d}"
+        return f"snr={_snr_label(snr_db)}/n={n}/run={run:04d}"
 
     def tasks(self) -> list[tuple[str, dict[str, Any]]]:
         """All realizations as ``(key, argument)`` pairs for :func:`~narmax.studies.runner.run_tasks`.
@@ -259,6 +323,7 @@ class MonteCarloConfig:
             "alpha": self.alpha,
             "n_bootstrap": self.n_bootstrap,
             "method_options": {m: dict(o) for m, o in self.method_options.items()},
+            "code": code_fingerprint(),
         }
         out = []
         for r in range(self.runs):
@@ -289,9 +354,31 @@ class MonteCarloConfig:
             "alpha": self.alpha,
             "n_bootstrap": self.n_bootstrap,
             "seed": self.seed,
+            "levels": self.levels,
             "method_options": {m: dict(o) for m, o in sorted(self.method_options.items())},
             "seed_scheme": _SEED_SCHEME,
+            "code": {"narmax_version": _narmax_version(), "fingerprint": code_fingerprint()},
         }
+
+    def store_identity(self) -> dict[str, Any]:
+        """What a result store must match: :meth:`to_dict` without ``runs``.
+
+        Realization ``r`` is the same whatever the number of runs (its seed depends on ``r`` only), so a store
+        may be extended with more runs, or summarised with fewer; anything else that changes a realization's
+        result (system, grids, methods, levels, candidates, seed, options, engine version) must match.
+
+        Returns
+        -------
+        dict
+            The configuration without ``runs``.
+        """
+        return {k: v for k, v in self.to_dict().items() if k != "runs"}
+
+
+def _narmax_version() -> str:
+    from .. import __version__
+
+    return __version__
 
 
 def _snr_label(snr: float | None) -> str:
@@ -465,6 +552,8 @@ def _run_method(
                 seed=seed.seed_sequence(),
                 **options,
             )
+        except ParameterError:
+            raise  # a configuration error (e.g. an unknown method option), not an outcome of this realization
         except (NarmaxError, np.linalg.LinAlgError) as exc:
             out = {"outcome": "failed", "terms": [], "coefficients": [], "error": f"{type(exc).__name__}: {exc}"}
             sel = None
@@ -490,18 +579,31 @@ def realization_task(arg: Mapping[str, Any]) -> dict[str, Any]:
     ----------
     arg : mapping
         One argument of :meth:`MonteCarloConfig.tasks`: ``system``, ``candidates``, ``methods``, ``alpha``,
-        ``n_bootstrap``, ``method_options``, ``snr_db``, ``n``, ``run`` and ``seed`` (a
-        :class:`~narmax.studies.runner.TaskSeed`).
+        ``n_bootstrap``, ``method_options``, ``snr_db``, ``n``, ``run``, ``seed`` (a
+        :class:`~narmax.studies.runner.TaskSeed`) and ``code`` (the expected :func:`code_fingerprint`).
 
     Returns
     -------
     dict
         ``snr_db``, ``n``, ``run``, ``seed``; ``methods`` — per method ``outcome``, selected ``terms`` and
         their ``coefficients``, ``els_iterations``, ``els_converged``, elimination ``steps``, ``warnings``
-        (or ``error`` for a failed method); and ``timing`` (seconds per stage, the worker's peak RSS in MB).
+        (or ``error`` for a failed method); and ``timing`` (wall seconds per stage, the task's CPU seconds, the
+        worker's peak RSS in MB).
         Everything except ``timing`` is reproducible bit for bit.
+
+    Raises
+    ------
+    NarmaxError
+        If this process runs other narmax code than ``arg["code"]`` (e.g. a Dask worker with another version).
     """
     t0 = time.perf_counter()
+    cpu0 = time.process_time()
+    expected = arg.get("code")
+    if expected is not None and expected != code_fingerprint():
+        raise NarmaxError(
+            f"this worker runs different narmax code (fingerprint {code_fingerprint()[:12]}…) than the study was "
+            f"configured with ({str(expected)[:12]}…); install the same narmax version on every worker"
+        )
     with _blas_threads(1):
         system = get_system(arg["system"])
         seed: TaskSeed = arg["seed"]
@@ -526,6 +628,7 @@ def realization_task(arg: Mapping[str, Any]) -> dict[str, Any]:
             "design_s": t_design - t_sim,
             "methods_s": method_s,
             "total_s": time.perf_counter() - t0,
+            "cpu_s": time.process_time() - cpu0,
             "peak_rss_mb": _peak_rss_mb(),
         },
     }
@@ -563,7 +666,8 @@ def run_montecarlo(
         Progress bar with ETA on stderr (when stderr is a terminal).
     max_tasks : int, optional
         Compute at most this many missing realizations (in run-major order), then summarise what exists;
-        ``0`` only summarises the store.
+        ``0`` only summarises the store — read-only, and also when the store was written by other narmax code
+        (same configuration otherwise; the summary then carries a warning).
     connect_timeout : float, default 8.0
         Seconds to wait for a remote Dask scheduler.
 
@@ -588,7 +692,13 @@ def run_montecarlo(
     if max_tasks is not None:
         max_tasks = _check_int(max_tasks, "max_tasks", 0)
     tasks = config.tasks()
-    store = ResultStore(store_path, config.to_dict(), STUDY_KIND) if store_path is not None else None
+    if max_tasks == 0 and store_path is not None:
+        results, notes, stored_code = _read_only(store_path, config)
+        summary = summarize(config, results, elapsed_s=time.perf_counter() - t0, tasks_run=0)
+        summary["warnings"].extend(notes)
+        summary["config"]["code"] = stored_code  # the code that computed the stored realizations
+        return summary
+    store = ResultStore(store_path, config.store_identity(), STUDY_KIND) if store_path is not None else None
     try:
         done = store.done_keys() if store is not None else set()
         pending = [(k, a) for k, a in tasks if k not in done]
@@ -610,6 +720,29 @@ def run_montecarlo(
         if store is not None:
             store.close()
     return summarize(config, results, elapsed_s=time.perf_counter() - t0, tasks_run=len(new))
+
+
+def _read_only(store_path: Any, config: MonteCarloConfig) -> tuple[dict[str, dict[str, Any]], list[str], Any]:
+    """Results of a store for a summary without computing: the code fingerprint may differ (with a note)."""
+    with ResultStore(store_path) as store:
+        if store.kind != STUDY_KIND:
+            raise StoreError(f"result store {str(store_path)!r} holds {store.kind!r} results, not {STUDY_KIND!r}")
+        stored, given = store.config, config.store_identity()
+        differ = sorted(k for k in set(stored) | set(given) if k != "code" and stored.get(k) != given.get(k))
+        if differ:
+            raise StoreError(
+                f"result store {str(store_path)!r} belongs to a different configuration (differs in: "
+                f"{', '.join(differ)}); use another store path or the original settings"
+            )
+        notes = []
+        if stored.get("code") != given.get("code"):
+            old = str(stored.get("code", {}).get("fingerprint", "?"))[:12]
+            new = code_fingerprint()[:12]
+            notes.append(
+                f"the stored realizations were computed by other narmax code (fingerprint {old}…, this is {new}…); "
+                "summarised as stored, not extended"
+            )
+        return load_results(store, config), notes, stored.get("code")
 
 
 def load_results(store: ResultStore, config: MonteCarloConfig) -> dict[str, dict[str, Any]]:
@@ -781,6 +914,7 @@ def _timing(config: MonteCarloConfig, cells: Mapping[Any, list[Mapping[str, Any]
         entry = {
             "tasks": len(ts),
             "mean_total_s": float(np.mean([t["total_s"] for t in ts])),
+            "mean_cpu_s": float(np.mean([t.get("cpu_s", math.nan) for t in ts])),
             "mean_simulate_s": float(np.mean([t["simulate_s"] for t in ts])),
             "mean_design_s": float(np.mean([t["design_s"] for t in ts])),
             "max_peak_rss_mb": float(np.max([t["peak_rss_mb"] for t in ts])),
@@ -791,9 +925,11 @@ def _timing(config: MonteCarloConfig, cells: Mapping[Any, list[Mapping[str, Any]
     return {
         "tasks_run": tasks_run,
         "compute_s": float(sum(t.get("total_s", 0.0) for t in timings)),
+        "cpu_s": float(sum(t.get("cpu_s", 0.0) for t in timings)),
         "max_peak_rss_mb": float(max((t.get("peak_rss_mb", 0.0) for t in timings), default=0.0)),
         "per_n": per_n,
-        "note": "compute_s sums task times over every stored realization (including earlier sessions)",
+        "note": "compute_s (wall) and cpu_s (process CPU) sum task times over every stored realization, "
+        "including those of earlier sessions",
     }
 
 
@@ -840,8 +976,8 @@ def format_table(summary: Mapping[str, Any]) -> str:
     status = "complete" if summary["complete"] else "PARTIAL"
     out.write(
         f"Monte-Carlo study: system {cfg['system']['name']}, {len(cfg['candidates']['terms'])} candidates, "
-        f"{len(summary['truth']['terms'])} true terms, alpha {cfg['alpha']:g}, B {cfg['n_bootstrap']}, "
-        f"seed {cfg['seed']}\n"
+        f"{len(summary['truth']['terms'])} true terms, alpha {cfg['alpha']:g} ({cfg.get('levels', 'paper')} "
+        f"levels), B {cfg['n_bootstrap']}, seed {cfg['seed']}\n"
     )
     out.write(
         f"{summary['tasks']['done']}/{summary['tasks']['total']} realizations ({status}); "
@@ -965,9 +1101,11 @@ def plot_rates(summary: Mapping[str, Any], path: str | None = None) -> Any:
                 ax.set_xlabel(f"data length N{unit}")
     axes[0][0].legend(title="SNR", fontsize=8, title_fontsize=8)
     runs = [r["runs"] for r in summary["rates"]]
+    lo, hi = min(runs, default=0), max(runs, default=0)
+    count = f"{lo}" if lo == hi else f"{lo}-{hi}"
     fig.suptitle(
-        f"Structure detection on {cfg['system']['name']}: {min(runs, default=0)}-{max(runs, default=0)} "
-        f"realizations per point, alpha {cfg['alpha']:g}, B {cfg['n_bootstrap']}",
+        f"Structure detection on {cfg['system']['name']}: {count} realizations per point, alpha {cfg['alpha']:g} "
+        f"({cfg.get('levels', 'paper')} levels), B {cfg['n_bootstrap']}",
         fontsize=10,
     )
     if path is not None:

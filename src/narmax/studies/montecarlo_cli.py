@@ -16,7 +16,7 @@ import click
 from ..errors import NarmaxError
 from .montecarlo import DEFAULT_METHODS, MonteCarloConfig
 
-__all__ = ["montecarlo", "parse_int_grid", "parse_snr_grid", "parse_list"]
+__all__ = ["montecarlo", "parse_int_grid", "parse_snr_grid", "parse_list", "parse_method_options"]
 
 
 def parse_list(text: str, option: str) -> list[str]:
@@ -123,6 +123,47 @@ def parse_snr_grid(text: str, option: str = "--snr-db") -> list[float | None]:
     return out
 
 
+def parse_method_options(items: tuple[str, ...], methods: list[str]) -> dict[str, dict[str, object]]:
+    """``METHOD:KEY=VALUE`` items of ``--method-option`` as ``{method: {key: value}}``.
+
+    Parameters
+    ----------
+    items : tuple of str
+        The option values; VALUE is read as JSON when it parses (numbers, true/false, null), else as text.
+        ``all:KEY=VALUE`` applies to every method of the study.
+    methods : list of str
+        The study's methods.
+
+    Returns
+    -------
+    dict
+        Options per method.
+
+    Raises
+    ------
+    click.ClickException
+        On a malformed item or a method the study does not run.
+    """
+    import json
+
+    out: dict[str, dict[str, object]] = {}
+    for item in items:
+        method, sep, rest = item.partition(":")
+        key, eq, text = rest.partition("=")
+        if not sep or not eq or not method.strip() or not key.strip():
+            raise click.ClickException(f"--method-option {item!r} is not METHOD:KEY=VALUE")
+        try:
+            value: object = json.loads(text)
+        except ValueError:
+            value = text
+        targets = methods if method.strip() == "all" else [method.strip()]
+        for m in targets:
+            if m not in methods:
+                raise click.ClickException(f"--method-option {item!r}: the study does not run method {m!r}")
+            out.setdefault(m, {})[key.strip()] = value
+    return out
+
+
 def _check_output(path: str | None, option: str) -> None:
     """Fail before the study runs if an output file could not be written."""
     if not path:
@@ -160,6 +201,10 @@ def _check_figure_format(path: str) -> None:
 @click.option("--runs", type=int, default=100, show_default=True, help="Realizations per (SNR, N) cell.")
 @click.option("--methods", "methods_text", default=",".join(DEFAULT_METHODS), show_default=True,
               help="Structure-detection methods, comma separated (bootstrap, ttest, stepwise, frols, none, ...).")
+@click.option("--method-option", "method_option", multiple=True, metavar="METHOD:KEY=VALUE",
+              help="Option of one method (repeatable; METHOD 'all' = every method), e.g. ttest:correction=none.")
+@click.option("--levels", type=click.Choice(["paper", "library"]), default="paper", show_default=True,
+              help="paper: every term tested at --alpha (Sec. VI); library: the methods' defaults (Bonferroni).")
 @click.option("--alpha", type=float, default=0.05, show_default=True, help="Significance level (0.05 = 95 %).")
 @click.option("--n-bootstrap", type=int, default=100, show_default=True, help="Bootstrap replicates B.")
 @click.option("--candidates", "spec", default=None,
@@ -181,9 +226,9 @@ def _check_figure_format(path: str) -> None:
               help="Write the per-term selection frequencies (CSV) here.")
 @click.option("--plot", "plot_path", type=click.Path(dir_okay=False), help="Write the Fig. 3-style figure here.")
 @click.option("--progress/--no-progress", default=True, show_default=True, help="Progress bar (on a terminal).")
-def montecarlo(system, snr_text, n_text, runs, methods_text, alpha, n_bootstrap, spec, seed, jobs, scheduler,
-               connect_timeout, store_path, max_tasks, json_path, csv_path, terms_csv_path, plot_path,
-               progress) -> None:
+def montecarlo(system, snr_text, n_text, runs, methods_text, method_option, levels, alpha, n_bootstrap, spec, seed,
+               jobs, scheduler, connect_timeout, store_path, max_tasks, json_path, csv_path, terms_csv_path,
+               plot_path, progress) -> None:
     """The paper's Monte-Carlo protocol (Sec. VI, Fig. 3): exact/over/under rates per method, SNR and N.
 
     Every realization is simulated once and given to every method.  With --out, each finished realization is
@@ -202,8 +247,10 @@ def montecarlo(system, snr_text, n_text, runs, methods_text, alpha, n_bootstrap,
     methods = parse_list(methods_text, "--methods")
     if runs < 1:
         raise click.ClickException(f"--runs must be at least 1, got {runs}")
+    options = parse_method_options(method_option, methods)
     config = MonteCarloConfig(system=system, snr_db=snr, n=ns, runs=runs, methods=methods, alpha=alpha,
-                              n_bootstrap=n_bootstrap, candidates=spec, seed=seed)
+                              n_bootstrap=n_bootstrap, candidates=spec, seed=seed, method_options=options or None,
+                              levels=levels)
     if store_path is None:
         click.echo("note: no --out store; an interruption loses every finished realization", err=True)
     click.echo(
