@@ -52,6 +52,7 @@ import numpy as np
 
 from ..data import Record
 from ..errors import DataError, ParameterError
+from .aeroelastic import _check_snr
 
 __all__ = [
     "Realization",
@@ -174,18 +175,6 @@ def _check_n(n: Any, minimum: int) -> int:
     if n < minimum:
         raise DataError(f"n = {n} samples is too few: need at least {minimum}")
     return int(n)
-
-
-def _check_snr(snr_db: Any) -> float | None:
-    if snr_db is None:
-        return None
-    try:
-        snr = float(snr_db)
-    except (TypeError, ValueError):
-        raise ParameterError(f"snr_db must be a finite number of dB or None, got {snr_db!r}") from None
-    if not math.isfinite(snr):
-        raise ParameterError(f"snr_db must be finite, got {snr_db!r}")
-    return snr
 
 
 # ============================================================================ aeroelastic
