@@ -381,12 +381,8 @@ def extended_least_squares(
         if not np.isfinite(energy) or energy > limit:
             if refine != "none":
                 break  # hand over to the prediction-error refinement
-            raise ELSDivergenceError(
-                f"extended least squares diverged at iteration {it}: residual energy {energy:.3g} "
-                f"exceeds 1e6 times the output energy"
-            )
-        diff = new_eps - eps
-        change = float(np.sqrt(diff @ diff / max(energy, np.finfo(float).tiny)))
+            raise divergence_error(it, energy)
+        change = relative_change(new_eps, eps, energy)
         changes.append(change)
         eps = new_eps
         if change < tol:
@@ -406,13 +402,7 @@ def extended_least_squares(
             if not np.isfinite(float(eps @ eps)):
                 raise
     if not converged and warn:
-        why = f"stalled after {it} iterations" if stopped_stalled else f"did not converge in {max_iter} iterations"
-        warnings.warn(
-            f"extended least squares {why} "
-            f"(last relative residual change {changes[-1]:.2e} >= tol {tol:g})",
-            ConvergenceWarning,
-            stacklevel=2,
-        )
+        warn_not_converged(it if stopped_stalled else None, max_iter, changes, tol, stacklevel=3)
     return ELSResult(cols, fit.theta, eps, fit, psi, it, converged, changes)
 
 
@@ -420,6 +410,32 @@ def _recursive_errors(design: Design, cols: np.ndarray, theta: np.ndarray) -> np
     from .recursion import design_prediction_errors
 
     return design_prediction_errors(design, cols, theta)
+
+
+def divergence_error(iteration: int, energy: float) -> ELSDivergenceError:
+    """The error raised when an ELS iteration's residual energy blows up (non-finite or > 1e6 × output)."""
+    return ELSDivergenceError(
+        f"extended least squares diverged at iteration {iteration}: residual energy {energy:.3g} "
+        f"exceeds 1e6 times the output energy"
+    )
+
+
+def relative_change(new_eps: np.ndarray, eps: np.ndarray, energy: float) -> float:
+    """The ELS convergence statistic ‖ε_k − ε_{k−1}‖ / ‖ε_k‖ (``energy`` = ‖ε_k‖²)."""
+    diff = new_eps - eps
+    return float(np.sqrt(diff @ diff / max(energy, np.finfo(float).tiny)))
+
+
+def warn_not_converged(
+    stalled_at: int | None, max_iter: int, changes: list[float], tol: float, stacklevel: int = 2
+) -> None:
+    """Emit the :class:`ConvergenceWarning` of an ELS run that stalled (at ``stalled_at``) or hit ``max_iter``."""
+    why = f"stalled after {stalled_at} iterations" if stalled_at else f"did not converge in {max_iter} iterations"
+    warnings.warn(
+        f"extended least squares {why} (last relative residual change {changes[-1]:.2e} >= tol {tol:g})",
+        ConvergenceWarning,
+        stacklevel=stacklevel + 1,
+    )
 
 
 def stalled(changes: list[float], window: int) -> bool:

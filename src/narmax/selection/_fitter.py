@@ -26,7 +26,6 @@ and small triangular solves (see :mod:`narmax.selection.bootstrap`).
 
 from __future__ import annotations
 
-import warnings
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
@@ -35,8 +34,15 @@ import numpy as np
 import scipy.linalg
 from scipy.linalg.lapack import dgeqrf as _dgeqrf
 
-from ..errors import ELSDivergenceError, ParameterError, RankDeficientError
-from ..estimation import ConvergenceWarning, ELSResult, LSFit, stalled
+from ..errors import ParameterError, RankDeficientError
+from ..estimation import (
+    ELSResult,
+    LSFit,
+    divergence_error,
+    relative_change,
+    stalled,
+    warn_not_converged,
+)
 from ..regressors import Design, _term_column, record_signals
 from ._threads import worker_count
 
@@ -515,12 +521,8 @@ class SubsetFitter:
             )
             energy = float(new_eps @ new_eps)
             if not np.isfinite(energy) or energy > limit:
-                raise ELSDivergenceError(
-                    f"extended least squares diverged at iteration {it}: residual energy {energy:.3g} "
-                    f"exceeds 1e6 times the output energy"
-                )
-            diff = new_eps - eps
-            change = float(np.sqrt(diff @ diff / max(energy, np.finfo(float).tiny)))
+                raise divergence_error(it, energy)
+            change = relative_change(new_eps, eps, energy)
             changes.append(change)
             eps = new_eps
             if change < tol:
@@ -530,13 +532,7 @@ class SubsetFitter:
                 break
         assert fit is not None
         if not converged and warn:
-            why = f"stalled after {it} iterations" if it < max_iter else f"did not converge in {max_iter} iterations"
-            warnings.warn(
-                f"extended least squares {why} "
-                f"(last relative residual change {changes[-1]:.2e} >= tol {tol:g})",
-                ConvergenceWarning,
-                stacklevel=2,
-            )
+            warn_not_converged(it if it < max_iter else None, max_iter, changes, tol, stacklevel=3)
         fit.iterations = it
         fit.converged = converged
         fit.changes = changes
