@@ -29,7 +29,14 @@ from .recursion import design_prediction_errors
 from .regressors import Design, _atom_column, _term_column, record_signals
 from .terms import BasisCall, Lagged
 
-__all__ = ["prediction_errors", "gradient", "gauss_newton", "filter_coefficients", "ar_filter"]
+__all__ = [
+    "prediction_errors",
+    "gradient",
+    "gauss_newton",
+    "filter_coefficients",
+    "ar_filter",
+    "basis_of_errors",
+]
 
 
 prediction_errors = design_prediction_errors
@@ -68,10 +75,27 @@ def _atom_derivative(atom, lag: int, signals, start: int, stop: int, cache) -> n
     return slope * inner_d
 
 
+def basis_of_errors(term) -> bool:
+    """True when ``term`` applies a basis function to an argument that involves e (e.g. ``tanh[e(n-1)]``)."""
+
+    def atom_has(atom, inside: bool) -> bool:
+        if isinstance(atom, Lagged):
+            return inside and atom.signal == "e"
+        return any(atom_has(a, True) for a, _ in atom.inner.factors)
+
+    return any(atom_has(a, False) for a, _ in term.factors)
+
+
 def filter_coefficients(
-    design: Design, cols: np.ndarray, theta: np.ndarray, eps: np.ndarray
+    design: Design, cols: np.ndarray, theta: np.ndarray, eps: np.ndarray, *, smooth: bool = False
 ) -> tuple[np.ndarray, np.ndarray]:
     """a_k(n) = Σ_j θ_j ∂ψ_j(n)/∂e(n − k) over the noise terms of the sub-model ``cols``.
+
+    With ``smooth=True`` the terms that pass e through a basis function (:func:`basis_of_errors`) are
+    left out: they enter as pseudo-linear regressors, as in ELS.  For a saturating basis of errors much
+    larger than its scale, ∂ψ/∂e is a train of spikes at the zero crossings of e, and through a
+    lightly damped noise model it makes the exact prediction-error surface rough on the scale of
+    10⁻⁵ of a coefficient (measured on the aeroelastic system), which defeats any Gauss–Newton step.
 
     Parameters
     ----------
@@ -83,6 +107,8 @@ def filter_coefficients(
         Coefficients.
     eps : ndarray, shape (n_rows,)
         Prediction errors the noise regressors are built from.
+    smooth : bool, default False
+        Leave out the terms that pass e through a basis function (see above).
 
     Returns
     -------
@@ -90,7 +116,11 @@ def filter_coefficients(
         The e-lags k that occur.
     a : ndarray, shape (len(lags), n_rows)
     """
-    noise = [(int(c), float(th)) for c, th in zip(cols, theta, strict=True) if design.noise_mask[c]]
+    noise = [
+        (int(c), float(th))
+        for c, th in zip(cols, theta, strict=True)
+        if design.noise_mask[c] and not (smooth and basis_of_errors(design.terms[c]))
+    ]
     lags = sorted({lag for c, _ in noise for lag in range(1, design.terms[c].max_lag("e") + 1)})
     a = np.zeros((len(lags), design.n_rows))
     if not noise:
@@ -151,10 +181,12 @@ def _spectral_radius(design: Design, cols: np.ndarray, theta: np.ndarray, signal
             coef[f[0][0].lag] = th
     if not coef:
         return 0.0
+    # z(n) = Σ a_k z(n−k) + …  has 1 − Σ a_k q⁻ᵏ;  the error recursion ε(n) = … − Σ c_k ε(n−k) has 1 + Σ c_k q⁻ᵏ
+    sign = 1.0 if signal == "e" else -1.0
     poly = np.zeros(max(coef) + 1)
     poly[0] = 1.0
     for k, v in coef.items():
-        poly[k] = -v
+        poly[k] = sign * v
     return float(np.max(np.abs(np.roots(poly)))) if len(poly) > 1 else 0.0
 
 

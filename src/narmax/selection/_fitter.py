@@ -46,7 +46,7 @@ from ..estimation import (
 from ..regressors import Design, _term_column, record_signals
 from ._threads import worker_count
 
-__all__ = ["SubsetFitter", "SubsetFit"]
+__all__ = ["SubsetFitter", "SubsetFit", "PemFit", "ESTIMATORS"]
 
 _EPS = np.finfo(float).eps
 
@@ -140,6 +140,50 @@ class SubsetFit:
         return np.sqrt(np.clip(np.diag(self.unscaled_covariance()), 0.0, None) * self.sigma2)
 
 
+@dataclass
+class PemFit(SubsetFit):
+    """Prediction-error (Gauss–Newton) fit of a sub-model (see :func:`narmax.selection._pem.pem_fit`).
+
+    Same interface as :class:`SubsetFit` for the testers, with the gradient Ψ̃ = −∂ε/∂θ in the place of
+    the regressors: ``residuals`` are the one-step prediction errors, ``ra`` is the Cholesky factor of
+    Ψ̃ᵀΨ̃ (``pa`` the identity), so ``unscaled_covariance()`` is (Ψ̃ᵀΨ̃)⁻¹ and bootstrap deviations
+    are the linearised re-estimates (Ψ̃ᵀΨ̃)⁻¹Ψ̃ᵀε*.  ``changes`` holds each step's size in
+    standard errors.
+
+    Attributes
+    ----------
+    g : ndarray, shape (n_rows, k)
+        Ψ̃ at the estimate.
+    lags, a : ndarray
+        The error filter of Ψ̃ (:func:`narmax.pem.filter_coefficients`), reused by score tests.
+    """
+
+    g: np.ndarray | None = None
+    lags: np.ndarray | None = None
+    a: np.ndarray | None = None
+    keep: np.ndarray | None = None
+
+    def resampling_population(self) -> np.ndarray:
+        """The prediction errors of the criterion's rows, laid out over all rows for resampling.
+
+        Burn-in rows (outside ``keep``) carry no error; they are filled cyclically with the kept
+        rows' errors so that uniform row indices draw (almost uniformly) from the kept errors only.
+        """
+        if self.keep is None or self.keep.all():
+            return self.residuals
+        kept = self.residuals[self.keep]
+        return np.resize(kept, self.residuals.shape[0])
+
+
+ESTIMATORS = ("auto", "els", "pem")
+"""Estimators of sub-models with noise terms: ELS; prediction error (Gauss–Newton); or ELS that hands
+over to prediction error when it does not converge (and then stays with it)."""
+
+AUTO_STALL_WINDOW = 4
+"""Stall window of ELS under ``estimator="auto"``: it hands over to prediction error once the last 4
+iterations made no progress on the 4 before (or at the iteration limit, or on divergence)."""
+
+
 class SubsetFitter:
     """Least squares / ELS of any subset of a :class:`~narmax.regressors.Design`'s columns.
 
@@ -150,11 +194,27 @@ class SubsetFitter:
     residuals : {"regression", "recursive"}, default "regression"
         How ELS forms each iteration's prediction errors (as in
         :func:`narmax.estimation.extended_least_squares`).
+    stall_window : int, default 8
+        ELS stops early when it oscillates (:func:`narmax.estimation.stalled`).
+    estimator : {"auto", "els", "pem"}, default "els"
+        How sub-models with noise terms are estimated: ELS (the paper's); prediction error by
+        Gauss–Newton (:func:`narmax.selection._pem.pem_fit`); or ``"auto"``: ELS, and prediction
+        error from the first sub-model on which ELS stalls, diverges or hits its iteration limit
+        (ELS's convergence condition is a property of the data's noise model, so one failure
+        predicts the next).
     """
 
-    def __init__(self, design: Design, residuals: str = "regression", stall_window: int = 8) -> None:
+    def __init__(
+        self, design: Design, residuals: str = "regression", stall_window: int = 8, estimator: str = "els"
+    ) -> None:
         if residuals not in ("regression", "recursive"):
             raise ParameterError(f"residuals must be 'regression' or 'recursive', got {residuals!r}")
+        if estimator not in ESTIMATORS:
+            raise ParameterError(f"estimator must be one of {', '.join(ESTIMATORS)}; got {estimator!r}")
+        self.estimator = estimator
+        self.use_pem = estimator == "pem"
+        self.n_pem = 0  # number of prediction-error fits (diagnostics)
+        self.pem_keep: np.ndarray | None = None  # burn-in mask, fixed at the first PEM fit
         self.design = design
         self.residual_mode = residuals
         self.stall_window = int(stall_window)  # ELS stops early when it oscillates (estimation.stalled)
@@ -424,6 +484,10 @@ class SubsetFitter:
         dof : int
             Denominator degrees of freedom N − k − 1.
         """
+        if isinstance(fit, PemFit):
+            from ._pem import score_f
+
+            return score_f(self, fit, candidates)
         where_t = {int(c): i for i, c in enumerate(fit.t_cols)}
         a = fit.t[:, [where_t[int(c)] for c in fit.cols]]
         x = fit.t[:, [where_t[int(c)] for c in candidates]]
@@ -493,9 +557,12 @@ class SubsetFitter:
             if any(self.noise_mask[c] for c in extra):
                 fit = self.ls(cols, fit.residuals, extra)  # same θ; noise candidates from its residuals
             return fit
+        if self.use_pem:
+            return self._pem(cols, start, initial_errors, max_iter)
         first = None
         if (
             start is not None
+            and not isinstance(start, PemFit)
             and start.eps_in is not None
             and start.t_cols is not None
             and set(cols.tolist()) <= set(start.t_cols.tolist())
@@ -511,6 +578,7 @@ class SubsetFitter:
         changes: list[float] = []
         converged = False
         fit = None
+        auto = self.estimator == "auto"
         for it in range(1, max_iter + 1):
             if first is not None:
                 fit, first = first, None
@@ -521,6 +589,8 @@ class SubsetFitter:
             )
             energy = float(new_eps @ new_eps)
             if not np.isfinite(energy) or energy > limit:
+                if auto:
+                    break
                 raise divergence_error(it, energy)
             change = relative_change(new_eps, eps, energy)
             changes.append(change)
@@ -528,9 +598,12 @@ class SubsetFitter:
             if change < tol:
                 converged = True
                 break
-            if stalled(changes, self.stall_window):
+            if stalled(changes, AUTO_STALL_WINDOW if auto else self.stall_window):
                 break
         assert fit is not None
+        if auto and not converged:
+            self.use_pem = True
+            return self._pem(cols, fit, None, max_iter)
         if not converged and warn:
             warn_not_converged(it if it < max_iter else None, max_iter, changes, tol, stacklevel=3)
         fit.iterations = it
@@ -539,6 +612,33 @@ class SubsetFitter:
         if self.residual_mode == "recursive":
             fit.errors = eps
         return fit
+
+    def _pem(self, cols: np.ndarray, start: SubsetFit | None, initial_errors, max_iter: int) -> SubsetFit:
+        """Prediction-error fit of ``cols``, warm-started from ``start`` (its θ on the common columns)."""
+        from ._pem import PEM_MAX_ITER, burn_in_mask, pem_fit
+
+        if start is not None and start.k:
+            where = {int(c): i for i, c in enumerate(start.cols)}
+            theta0 = np.array([start.theta[where[int(c)]] if int(c) in where else 0.0 for c in cols])
+        else:
+            proc = cols[~self.noise_mask[cols]]
+            fit0 = self.ls(cols, initial_errors) if initial_errors is not None else self.ls(proc)
+            where = {int(c): i for i, c in enumerate(fit0.cols)}
+            theta0 = np.array([fit0.theta[where[int(c)]] if int(c) in where else 0.0 for c in cols])
+        self.n_pem += 1
+        iters = min(max_iter, PEM_MAX_ITER)
+        if self.pem_keep is None:
+            # every sub-model is compared on the same rows: the burn-in is fixed by the first fit
+            # (from its start; refitted when its estimate's burn-in differs by over 50 %)
+            keep = burn_in_mask(self.design, cols, theta0)
+            fit = pem_fit(self, cols, theta0, max_iter=iters, keep=keep)
+            keep2 = burn_in_mask(self.design, cols, fit.theta)
+            if abs(int(keep2.sum()) - int(keep.sum())) > 0.5 * max(int((~keep).sum()), 1):
+                fit = pem_fit(self, cols, fit.theta, max_iter=iters, keep=keep2)
+                keep = keep2
+            self.pem_keep = keep
+            return fit
+        return pem_fit(self, cols, theta0, max_iter=iters, keep=self.pem_keep)
 
     def _recursive(self, cols: np.ndarray, theta: np.ndarray) -> np.ndarray:
         from ..recursion import design_prediction_errors
@@ -578,12 +678,15 @@ class SubsetFitter:
         k = fit.k
         if k == 0:
             return np.zeros((0, b))
-        w = self.projected_noise(fit)
+        pem = isinstance(fit, PemFit)
+        w = None if pem else self.projected_noise(fit)
         ke = 0 if w is None else w.shape[1]
         m = self.kp + ke
         explicit = m * k + k * b < m * b
         e = np.ascontiguousarray(e, dtype=float)
-        if explicit:
+        if pem:
+            left = fit.g  # Q_Sᵀ E* = R⁻ᵀ (Ψ̃ᵀ E*), applied below
+        elif explicit:
             left = self.explicit_q(fit)
         elif w is None:
             left = self.q0
@@ -608,6 +711,8 @@ class SubsetFitter:
         else:
             for blk in blocks:
                 run(blk)
+        if pem:
+            return scipy.linalg.solve_triangular(fit.ra, out, trans="T", check_finite=False)
         if explicit:
             return out
         if w is not None:
@@ -633,6 +738,8 @@ class SubsetFitter:
 
     def explicit_q(self, fit: SubsetFit) -> np.ndarray:
         """Orthonormal factor ``Q_S`` (n_rows × k) of the sub-model, in pivoted order."""
+        if isinstance(fit, PemFit):
+            return scipy.linalg.solve_triangular(fit.ra, fit.g.T, trans="T", check_finite=False).T
         q = self.q0 @ fit.qa[: self.kp]
         w = self.projected_noise(fit)
         if w is not None:
@@ -643,6 +750,12 @@ class SubsetFitter:
 
     def to_els_result(self, fit: SubsetFit) -> ELSResult:
         """The core :class:`~narmax.estimation.ELSResult` of a sub-model fit."""
+        if isinstance(fit, PemFit):
+            q = self.explicit_q(fit)
+            ls = LSFit(fit.theta.copy(), fit.residuals.copy(), fit.rss, fit.dof, fit.rss / fit.dof, q,
+                       fit.ra.copy(), fit.pa.copy())
+            return ELSResult(fit.cols.copy(), fit.theta.copy(), fit.residuals.copy(), ls, fit.g, 0,
+                             fit.converged, [], "pem", fit.iterations, 0)
         psi = self.design.matrix(fit.eps_in, fit.cols)
         k = fit.k
         dof = self.n - k

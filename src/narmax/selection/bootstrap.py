@@ -52,7 +52,7 @@ from ..data import Record
 from ..errors import NarmaxError, ParameterError
 from ..regressors import Design, _term_column, record_signals
 from ..terms import Term
-from ._fitter import SubsetFit, SubsetFitter
+from ._fitter import PemFit, SubsetFit, SubsetFitter
 from ._pem import cached_els_factor
 from ._threads import worker_count
 from .base import SelectionResult, register_method
@@ -187,8 +187,12 @@ class BootstrapTester:
         return float(stats.t.isf(self.level / 2.0, nu))
 
     def resampling_residuals(self, fit: SubsetFit) -> np.ndarray:
-        """Residuals to resample: the fit's LS residuals, centred and rescaled as configured."""
-        e = fit.residuals
+        """Residuals to resample: the fit's LS residuals, centred and rescaled as configured.
+
+        A prediction-error fit resamples its prediction errors on the rows of its criterion
+        (:meth:`~narmax.selection._fitter.PemFit.resampling_population`).
+        """
+        e = fit.resampling_population() if isinstance(fit, PemFit) else fit.residuals
         if self.residual_scale == "raw":
             return e
         e = e - e.mean()

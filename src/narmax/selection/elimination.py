@@ -33,7 +33,7 @@ from scipy import stats
 
 from ..errors import ParameterError
 from ..regressors import Design
-from ._fitter import SubsetFit, SubsetFitter
+from ._fitter import ESTIMATORS, PemFit, SubsetFit, SubsetFitter
 from .base import SelectionResult
 
 __all__ = [
@@ -165,7 +165,7 @@ class OptionParser:
         return value
 
     def els(self) -> dict[str, Any]:
-        """ELS options shared by every method: ``max_iter``, ``tol``, ``residuals``."""
+        """ELS options shared by every method: ``max_iter``, ``tol``, ``residuals``, ``estimator``."""
         max_iter = self.get("max_iter", 50, kind=int)
         tol = self.get("tol", 1e-6, kind=float)
         if max_iter < 1:
@@ -173,7 +173,12 @@ class OptionParser:
         if not tol > 0:
             raise ParameterError(f"tol must be > 0, got {tol}")
         residuals = self.get("residuals", "regression", choices=("regression", "recursive"))
-        return {"max_iter": max_iter, "tol": tol, "residuals": residuals}
+        estimator = self.get("estimator", "auto", choices=ESTIMATORS)
+        return {"max_iter": max_iter, "tol": tol, "residuals": residuals, "estimator": estimator}
+
+    def fitter(self, design: Design, els_kw: dict[str, Any]) -> SubsetFitter:
+        """The :class:`SubsetFitter` of the design; pops ``residuals`` and ``estimator`` from ``els_kw``."""
+        return SubsetFitter(design, els_kw.pop("residuals"), estimator=els_kw.pop("estimator"))
 
     def finish(self) -> None:
         """Raise on options nobody asked for."""
@@ -297,6 +302,8 @@ def backward_elimination(
         return cand[np.argsort(sig.order[cand])]
 
     def fit_is_precise(fit: SubsetFit) -> bool:
+        if isinstance(fit, PemFit):
+            return True  # Gauss–Newton runs to its own convergence test at every step
         return bool(fit.changes) and fit.changes[-1] < tol
 
     def removable(fit: SubsetFit, sig: Significance) -> np.ndarray:
@@ -312,7 +319,8 @@ def backward_elimination(
         outside = [c for c in pool if c not in set(active)]
         if not outside or n_reentries >= len(pool):
             return None
-        probe = fit if set(outside) <= set(fit.t_cols.tolist()) else fitter.ls(fit.cols, fit.eps_in, outside)
+        covered = isinstance(fit, PemFit) or set(outside) <= set(fit.t_cols.tolist())
+        probe = fit if covered else fitter.ls(fit.cols, fit.eps_in, outside)
         fvals, dof = fitter.partial_f(probe, outside)
         for i in np.argsort(-np.nan_to_num(fvals, nan=-1.0)):
             if not np.isfinite(fvals[i]) or stats.f.sf(fvals[i], 1, dof) >= level:

@@ -308,9 +308,8 @@ def frols_method(
     min_rows = opts.get("min_rows_per_term", 10.0, kind=float)
     noise_passes = opts.get("noise_passes", 4, kind=int)
     els_kw = opts.els()
-    residual_mode = els_kw.pop("residuals")
     opts.finish()
-    fitter = SubsetFitter(design, residual_mode)
+    fitter = opts.fitter(design, els_kw)
     step_kw = dict(els_kw, warn=False)
     level = per_term_level(alpha, correction, design.p - len(forced))
     sel, path, passes, eps = frols_select(

@@ -51,7 +51,7 @@ from scipy import stats
 
 from ..estimation import check_alpha
 from ..regressors import Design
-from ._fitter import SubsetFit, SubsetFitter
+from ._fitter import PemFit, SubsetFit, SubsetFitter
 from .base import SelectionResult, register_method
 from .elimination import (
     OptionParser,
@@ -124,7 +124,9 @@ class _State:
             # converge the model alone, then compress the candidates once with its final errors
             fit = self.fitter.els(self.model, initial_errors=self.eps, start=start, **self.full)
             self.iterations += fit.iterations
-            if others and fit.eps_in is not None:
+            if isinstance(fit, PemFit):
+                pass  # F_in comes from score tests on the fit itself
+            elif others and fit.eps_in is not None:
                 fit = self.fitter.ls(self.model, fit.eps_in, others)
             elif others:
                 fit = self.fitter.els(self.model, extra=others, **self.full)
@@ -166,7 +168,6 @@ def stepwise_method(
     correction = opts.get("correction", "bonferroni", choices=("bonferroni", "none"))
     max_steps = opts.get("max_steps", None)
     els_kw = opts.els()
-    residual_mode = els_kw.pop("residuals")
     opts.finish()
     warn_list: list[str] = []
     if a_out < a_in:
@@ -177,7 +178,7 @@ def stepwise_method(
         warnings.warn(msg, SelectionWarning, stacklevel=3)
         warn_list.append(msg)
         a_out = a_in
-    fitter = SubsetFitter(design, residual_mode)
+    fitter = opts.fitter(design, els_kw)
     n = fitter.n
     m = design.p - len(forced)
     lin = per_term_level(a_in, correction, m)

@@ -84,8 +84,7 @@ def run_backward(
     if step_tol is not None:
         step_tol = float(step_tol)
     els_kw = opts.els()
-    residual_mode = els_kw.pop("residuals")
-    fitter = SubsetFitter(design, residual_mode)
+    fitter = opts.fitter(design, els_kw)
     m = design.p - len(forced)
     tester = make_tester(fitter, m, correction)
     opts.finish()
