@@ -26,6 +26,8 @@ and small triangular solves (see :mod:`narmax.selection.bootstrap`).
 
 from __future__ import annotations
 
+import contextlib
+import copy
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
@@ -34,7 +36,7 @@ import numpy as np
 import scipy.linalg
 from scipy.linalg.lapack import dgeqrf as _dgeqrf
 
-from ..errors import ParameterError, RankDeficientError
+from ..errors import NarmaxError, ParameterError, RankDeficientError
 from ..estimation import (
     ELSResult,
     LSFit,
@@ -179,6 +181,9 @@ ESTIMATORS = ("auto", "els", "pem")
 """Estimators of sub-models with noise terms: ELS; prediction error (Gauss–Newton); or ELS that hands
 over to prediction error when it does not converge (and then stays with it)."""
 
+COARSE_ROWS = 10_000
+"""Rows of the coarse fit that starts a cold prediction-error fit of longer data (see ``SubsetFitter._pem``)."""
+
 AUTO_STALL_WINDOW = 4
 """Stall window of ELS under ``estimator="auto"``: it hands over to prediction error once the last 4
 iterations made no progress on the 4 before (or at the iteration limit, or on divergence)."""
@@ -214,7 +219,8 @@ class SubsetFitter:
         self.estimator = estimator
         self.use_pem = estimator == "pem"
         self.n_pem = 0  # number of prediction-error fits (diagnostics)
-        self.pem_keep: np.ndarray | None = None  # burn-in mask, fixed at the first PEM fit
+        self.pem_keep: np.ndarray | None = None  # criterion rows of PEM fits (pem_rows)
+        self._coarse: SubsetFitter | None = None  # fitter of the first COARSE_ROWS rows
         self.design = design
         self.residual_mode = residuals
         self.stall_window = int(stall_window)  # ELS stops early when it oscillates (estimation.stalled)
@@ -519,6 +525,7 @@ class SubsetFitter:
         max_iter: int = 50,
         tol: float = 1e-6,
         warn: bool = True,
+        pem_step_tol: float | None = None,
     ) -> SubsetFit:
         """Extended least squares of the sub-model ``cols`` (same iteration as the core ELS).
 
@@ -542,6 +549,9 @@ class SubsetFitter:
             Convergence test ‖ε_k − ε_{k−1}‖ / ‖ε_k‖ < tol.
         warn : bool, default True
             Warn (:class:`~narmax.estimation.ConvergenceWarning`) at the iteration limit.
+        pem_step_tol : float, optional
+            Convergence test of a prediction-error fit, in standard errors per step (default
+            :data:`~narmax.selection._pem.PEM_STEP_TOL`; larger for screening fits).
 
         Returns
         -------
@@ -558,7 +568,7 @@ class SubsetFitter:
                 fit = self.ls(cols, fit.residuals, extra)  # same θ; noise candidates from its residuals
             return fit
         if self.use_pem:
-            return self._pem(cols, start, initial_errors, max_iter)
+            return self._pem(cols, start, initial_errors, max_iter, pem_step_tol)
         first = None
         if (
             start is not None
@@ -603,7 +613,7 @@ class SubsetFitter:
         assert fit is not None
         if auto and not converged:
             self.use_pem = True
-            return self._pem(cols, fit, None, max_iter)
+            return self._pem(cols, fit, None, max_iter, pem_step_tol)
         if not converged and warn:
             warn_not_converged(it if it < max_iter else None, max_iter, changes, tol, stacklevel=3)
         fit.iterations = it
@@ -613,10 +623,40 @@ class SubsetFitter:
             fit.errors = eps
         return fit
 
-    def _pem(self, cols: np.ndarray, start: SubsetFit | None, initial_errors, max_iter: int) -> SubsetFit:
-        """Prediction-error fit of ``cols``, warm-started from ``start`` (its θ on the common columns)."""
-        from ._pem import PEM_MAX_ITER, burn_in_mask, pem_fit
+    def _pem(
+        self, cols: np.ndarray, start: SubsetFit | None, initial_errors, max_iter: int, step_tol: float | None
+    ) -> SubsetFit:
+        """Prediction-error fit of ``cols``, warm-started from ``start`` (its θ on the common columns).
 
+        Without a prediction-error ``start`` (the first fit of a selection), the start comes from a
+        fit on the first ``COARSE_ROWS`` rows when the data are at least four times longer: from the
+        least-squares start, Gauss–Newton needs 10–15 steps to move the noise model onto the unit
+        circle's neighbourhood (measured on the aeroelastic system), and on a quarter of the rows or
+        less they cost a quarter or less; the full-data fit then takes two or three.  The result of
+        such a cold fit is shared, through the design, by every fitter of the same design and settings
+        (the methods of one Monte-Carlo realization), bit for bit what each would have computed.
+        """
+        from ._pem import PEM_MAX_ITER, PEM_STEP_TOL, pem_fit
+
+        iters = min(max_iter, PEM_MAX_ITER)
+        opts = {"max_iter": iters, "step_tol": PEM_STEP_TOL if step_tol is None else float(step_tol)}
+        keep = self.pem_rows()
+        if isinstance(start, PemFit) and start.k:
+            theta0 = _reduced_start(start, cols)
+            added = set(int(c) for c in cols) - set(int(c) for c in start.cols)
+            coarse = self._coarse_fitter() if added else None
+            if coarse is not None:
+                # a new term starts at zero, possibly far from its estimate (a new noise lag moves the
+                # whole noise model): find the way on the coarse rows first
+                with contextlib.suppress(NarmaxError, np.linalg.LinAlgError):
+                    theta0 = pem_fit(coarse, cols, theta0, keep=coarse.pem_rows(), **opts).theta
+            return pem_fit(self, cols, theta0, keep=keep, **opts)
+        cache = self.design.__dict__.setdefault("_pem_cold_fits", {})
+        key = (self.residual_mode, tuple(int(c) for c in cols), iters, opts["step_tol"],
+               None if start is None else start.theta.tobytes(),
+               None if initial_errors is None else hash(np.asarray(initial_errors).tobytes()))
+        if key in cache:
+            return copy.copy(cache[key])
         if start is not None and start.k:
             where = {int(c): i for i, c in enumerate(start.cols)}
             theta0 = np.array([start.theta[where[int(c)]] if int(c) in where else 0.0 for c in cols])
@@ -625,20 +665,50 @@ class SubsetFitter:
             fit0 = self.ls(cols, initial_errors) if initial_errors is not None else self.ls(proc)
             where = {int(c): i for i, c in enumerate(fit0.cols)}
             theta0 = np.array([fit0.theta[where[int(c)]] if int(c) in where else 0.0 for c in cols])
+        coarse = self._coarse_fitter()
+        if coarse is not None:
+            with contextlib.suppress(NarmaxError, np.linalg.LinAlgError):
+                theta0 = pem_fit(coarse, cols, theta0, keep=coarse.pem_rows(), **opts).theta
         self.n_pem += 1
-        iters = min(max_iter, PEM_MAX_ITER)
+        fit = pem_fit(self, cols, theta0, keep=keep, **opts)
+        cache[key] = fit
+        return copy.copy(fit)
+
+    def pem_rows(self) -> np.ndarray:
+        """Rows of the prediction-error criterion: all but a start-up burn-in (the same for every sub-model).
+
+        The burn-in (:func:`narmax.selection._pem.burn_in_mask`) follows the AR polynomial of least
+        squares on all process candidates: a property of the data, not of the sub-model, so every
+        sub-model and every method is judged on the same rows.
+        """
         if self.pem_keep is None:
-            # every sub-model is compared on the same rows: the burn-in is fixed by the first fit
-            # (from its start; refitted when its estimate's burn-in differs by over 50 %)
-            keep = burn_in_mask(self.design, cols, theta0)
-            fit = pem_fit(self, cols, theta0, max_iter=iters, keep=keep)
-            keep2 = burn_in_mask(self.design, cols, fit.theta)
-            if abs(int(keep2.sum()) - int(keep.sum())) > 0.5 * max(int((~keep).sum()), 1):
-                fit = pem_fit(self, cols, fit.theta, max_iter=iters, keep=keep2)
-                keep = keep2
-            self.pem_keep = keep
-            return fit
-        return pem_fit(self, cols, theta0, max_iter=iters, keep=self.pem_keep)
+            from ._pem import burn_in_mask
+
+            theta = self.ls(self.proc).theta if self.kp else np.zeros(0)
+            self.pem_keep = burn_in_mask(self.design, self.proc, theta)
+        return self.pem_keep
+
+    def _coarse_fitter(self) -> SubsetFitter | None:
+        """A fitter of the first ``COARSE_ROWS`` rows (records in order; built once), or None for short data."""
+        if self.n < 4 * COARSE_ROWS:
+            return None
+        if self._coarse is not None:
+            return self._coarse
+        design = self.design
+        records, rows = [], 0
+        for r in design.records:
+            take = min(r.n_samples - design.max_lag, COARSE_ROWS - rows)
+            if take <= 10 * max(design.max_lag, 1):
+                break
+            records.append(r.slice(0, design.max_lag + take))
+            rows += take
+            if rows >= COARSE_ROWS:
+                break
+        if not records:
+            return None
+        coarse = Design(design.terms, records, max_lag=design.max_lag)
+        self._coarse = SubsetFitter(coarse, self.residual_mode, self.stall_window, estimator="pem")
+        return self._coarse
 
     def _recursive(self, cols: np.ndarray, theta: np.ndarray) -> np.ndarray:
         from ..recursion import design_prediction_errors
@@ -785,6 +855,27 @@ class SubsetFitter:
             fit.converged,
             list(fit.changes),
         )
+
+
+def _reduced_start(start: PemFit, cols: np.ndarray) -> np.ndarray:
+    """Start for a prediction-error fit of ``cols`` from the fit ``start`` of another sub-model.
+
+    Terms of ``start`` that are dropped are projected out through its Gauss–Newton quadratic model:
+    θ_S = θ̂_S + (Ψ̃_SᵀΨ̃_S)⁻¹ Ψ̃_SᵀΨ̃_R θ̂_R (S kept, R dropped) — the exact minimiser of the linearised
+    criterion with θ_R = 0, so the fit itself needs one or two steps.  New terms start at zero.
+    """
+    where = {int(c): i for i, c in enumerate(start.cols)}
+    kept = [where[int(c)] for c in cols if int(c) in where]
+    dropped = [i for i in range(start.k) if int(start.cols[i]) not in set(int(c) for c in cols)]
+    theta_s = start.theta[kept].copy()
+    if dropped and kept:
+        gram = start.ra.T @ start.ra  # Ψ̃ᵀΨ̃ of ``start`` (pa is the identity)
+        try:
+            theta_s += np.linalg.solve(gram[np.ix_(kept, kept)], gram[np.ix_(kept, dropped)] @ start.theta[dropped])
+        except np.linalg.LinAlgError:  # pragma: no cover - the kept block of a full-rank Gram is regular
+            pass
+    value = dict(zip((int(start.cols[i]) for i in kept), theta_s, strict=True))
+    return np.array([value.get(int(c), 0.0) for c in cols])
 
 
 ROW_CHUNK = 16384

@@ -206,7 +206,11 @@ class _ErrorRecursion:
             self.targets = [np.asarray(r.z, dtype=float) for r in design.records]
 
     def __call__(self, theta: np.ndarray) -> tuple[np.ndarray, float]:
-        """Prediction errors at ``theta`` (zero outside ``keep``) and their energy (inf when not finite)."""
+        """Prediction errors at ``theta`` on all rows, and their energy on the rows in ``keep`` (inf when not finite).
+
+        The burn-in rows' errors are returned too: the noise regressors and the gradient recursion
+        need them (only the criterion leaves them out).
+        """
         design = self.design
         with np.errstate(all="ignore"):
             if self.encoded is None:
@@ -224,14 +228,13 @@ class _ErrorRecursion:
                     _recurse(x[lo:hi], mult, *self.encoded, buf, target, start, 0)
                     parts.append(buf[start:])
                 eps = parts[0] if len(parts) == 1 else np.concatenate(parts)
-            if self.keep is not None:
-                eps = np.where(self.keep, eps, 0.0)
-            v = float(eps @ eps)
+            kept = eps if self.keep is None else np.where(self.keep, eps, 0.0)
+            v = float(kept @ kept)
         return eps, (v if np.isfinite(v) else np.inf)
 
 
 def _errors(design: Design, cols: np.ndarray, theta: np.ndarray, keep: np.ndarray | None = None):
-    """Prediction errors at ``theta`` (zero outside ``keep``) and their energy (inf when not finite)."""
+    """Prediction errors at ``theta`` and their energy on the rows in ``keep`` (see :class:`_ErrorRecursion`)."""
     return _ErrorRecursion(design, np.asarray(cols, dtype=int), keep)(np.asarray(theta, dtype=float))
 
 
@@ -297,7 +300,8 @@ def pem_fit(
     Returns
     -------
     PemFit
-        ``residuals`` are the prediction errors, ``ra`` the Cholesky factor of Ψ̃ᵀΨ̃ (so the
+        ``residuals`` are the prediction errors (zero on burn-in rows; ``eps_in`` has them on all
+        rows), ``ra`` the Cholesky factor of Ψ̃ᵀΨ̃ (so the
         covariance is σ̂²(Ψ̃ᵀΨ̃)⁻¹), ``g`` = Ψ̃.
     """
     design = fitter.design
@@ -346,14 +350,16 @@ def pem_fit(
         size = float(np.max(np.abs(mu * delta) / np.where(se > 0, se, np.inf)))
         changes.append(size)
         theta, eps, v = cand, e_new, v_new
+        if size < step_tol:
+            # a step of under step_tol standard errors changes Ψ̃ by as little: keep the gradient
+            # (and covariance) of the start of the step rather than pay for another one
+            converged = True
+            break
         g_new, lags_new, a_new = _gradient_matrix(design, cols, theta, eps, keep, psi)
         if not np.all(np.isfinite(g_new)):
             break  # linearised recursion unstable here: keep the estimate, not converged
         g, lags, a = g_new, lags_new, a_new
         s, r = _scaled_cholesky(g, names)
-        if size < step_tol:
-            converged = True
-            break
     limit = 1e6 * max(fitter.yy, np.finfo(float).tiny)
     if v > limit:
         raise divergence_error(it, v)
@@ -361,7 +367,7 @@ def pem_fit(
     return PemFit(
         cols=cols,
         theta=theta,
-        residuals=eps,
+        residuals=eps if keep is None else np.where(keep, eps, 0.0),
         rss=v,
         dof=dof,
         qa=np.eye(k),

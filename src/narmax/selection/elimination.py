@@ -329,7 +329,9 @@ def backward_elimination(
             trial = sorted([*active, j])
             if frozenset(trial) in visited:
                 continue
-            fit_aug = fitter.els(trial, initial_errors=eps_now, **els_options)
+            # a prediction-error fit starts from the current estimate (the new term at zero)
+            warm = fit if isinstance(fit, PemFit) else None
+            fit_aug = fitter.els(trial, initial_errors=eps_now, start=warm, **els_options)
             sig_aug = tester(fit_aug)
             pos = int(np.flatnonzero(fit_aug.cols == j)[0])
             return (fit_aug, sig_aug, j, pos) if sig_aug.significant[pos] else None

@@ -97,6 +97,11 @@ LOOSE_MAX_ITER = 2
 fit's compressed candidates; the stopping decision is always re-taken on a fully converged fit)."""
 
 
+LOOSE_PEM_STEP_TOL = 0.5
+"""Convergence test (standard errors per Gauss–Newton step) of an intermediate stepwise model's
+prediction-error fit; the stopping decision is re-taken on a fit converged to the full tolerance."""
+
+
 class _State:
     """Current stepwise model and its ELS fit, which also carries every other candidate compressed.
 
@@ -131,9 +136,10 @@ class _State:
             elif others:
                 fit = self.fitter.els(self.model, extra=others, **self.full)
         else:
-            fit = self.fitter.els(
-                self.model, initial_errors=self.eps, start=start, extra=others, **self.loose
-            )
+            # a prediction-error fit is not capped (two Gauss–Newton steps can leave it tens of SE
+            # off) but converged to a screening tolerance in standard errors
+            opts = dict(self.full, pem_step_tol=LOOSE_PEM_STEP_TOL) if self.fitter.use_pem else self.loose
+            fit = self.fitter.els(self.model, initial_errors=self.eps, start=start, extra=others, **opts)
             self.iterations += fit.iterations
         self.fit = fit
         self.eps = fit.prediction_errors if self.model else None

@@ -1,0 +1,146 @@
+"""Prediction-error estimation inside structure detection (estimator="pem" / "auto").
+
+On the paper's aeroelastic system the noise polynomial equals the AR polynomial (roots at radius
+0.984), ELS's SPR condition fails and ELS stalls; these tests pin that the Gauss-Newton
+prediction-error fit of the selection layer recovers the truth on the full 27-term candidate set.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from narmax import Design, ParameterError, parse_spec
+from narmax.selection import SubsetFitter, select_structure
+from narmax.selection._fitter import PemFit
+from narmax.selection._known_systems import system_s1, system_s3
+from narmax.selection._pem import _ErrorRecursion, _gradient_matrix, burn_in_mask, pem_fit, score_f
+from narmax.systems.benchmarks import get_system
+
+SPEC = "additive:nu=4,nz=4,ne=4,basis=tanh"
+
+
+@pytest.fixture(scope="module")
+def aero():
+    """One 20 dB, N = 20,000 realization of the paper's aeroelastic system with its 27-term design."""
+    rec, terms, coef = get_system("aeroelastic").simulate(20000, 20.0, 3)
+    design = Design(parse_spec(SPEC).terms, [rec])
+    true_cols = [design.term_names.index(t) for t in terms]
+    return design, true_cols, np.asarray(coef)
+
+
+def test_pem_fit_of_the_full_candidate_set_is_unbiased_where_els_stalls(aero):
+    design, true_cols, coef = aero
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        els = SubsetFitter(design, estimator="els").els(np.arange(design.p))
+    assert not els.converged  # the SPR failure this estimator exists for
+    fitter = SubsetFitter(design, estimator="pem")
+    fit = fitter.els(np.arange(design.p))
+    assert isinstance(fit, PemFit) and fit.converged
+    se = fit.std_errors()
+    z_true = (fit.theta[true_cols] - coef) / se[true_cols]
+    assert np.max(np.abs(z_true)) < 4.0, z_true
+    spurious = np.setdiff1d(np.arange(design.p), true_cols)
+    assert np.max(np.abs(fit.theta[spurious] / se[spurious])) < 4.0
+    # the burn-in covers the ring-down of the AR poles (radius 0.984): hundreds of rows, far below N/5
+    burn = int((~fitter.pem_keep).sum())
+    assert 300 < burn < design.n_rows // 10
+
+
+def test_pem_gradient_matches_finite_differences(aero):
+    design, true_cols, coef = aero
+    cols = np.array(true_cols)
+    fitter = SubsetFitter(design, estimator="pem")
+    fit = fitter.els(cols)
+    errors = _ErrorRecursion(design, cols, fit.keep)
+    g = _gradient_matrix(design, cols, fit.theta, fit.eps_in, fit.keep)[0]
+    for j in (0, 4, 12):  # z(n-1), u(n-1), e(n-1)
+        h = 1e-7 * max(1.0, abs(fit.theta[j]))
+        up, dn = fit.theta.copy(), fit.theta.copy()
+        up[j] += h
+        dn[j] -= h
+        fd = -(errors(up)[0] - errors(dn)[0]) / (2 * h) * fit.keep  # the criterion rows
+        assert np.linalg.norm(fd - g[:, j]) < 1e-4 * np.linalg.norm(fd)
+        # the fit keeps the gradient of the start of its last (sub-0.05-SE) step
+        assert np.linalg.norm(fit.g[:, j] - g[:, j]) < 1e-2 * np.linalg.norm(g[:, j])
+
+
+def test_fast_error_recursion_equals_the_reference_recursion(aero):
+    design, true_cols, coef = aero
+    cols = np.arange(design.p)
+    theta = np.zeros(design.p)
+    theta[true_cols] = coef
+    theta[design.term_names.index("tanh[e(n-2)]")] = 0.3
+    fast = _ErrorRecursion(design, cols, None)
+    assert fast.encoded is not None
+    from narmax.pem import prediction_errors
+
+    np.testing.assert_allclose(fast(theta)[0], prediction_errors(design, cols, theta), rtol=1e-10, atol=1e-8)
+
+
+def test_without_noise_terms_pem_is_least_squares_and_score_f_is_partial_f():
+    s1 = system_s1(4)
+    design = Design(parse_spec(s1.spec).terms, s1.record)
+    proc = np.flatnonzero(~design.noise_mask)
+    model, others = proc[:3], proc[3:8]
+    ls_fitter = SubsetFitter(design)
+    ls = ls_fitter.ls(model, None, others)
+    pem = pem_fit(ls_fitter, model, np.zeros(model.size))
+    np.testing.assert_allclose(pem.theta, ls.theta, rtol=1e-7, atol=1e-10)
+    np.testing.assert_allclose(pem.std_errors(), ls.std_errors(), rtol=1e-6)
+    f_ls, dof_ls = ls_fitter.partial_f(ls, others)
+    f_pem, dof_pem = score_f(ls_fitter, pem, others)
+    assert dof_ls == dof_pem
+    np.testing.assert_allclose(f_pem, f_ls, rtol=1e-6)
+
+
+def test_auto_switches_to_pem_only_where_els_fails(aero):
+    design, _, _ = aero
+    auto = SubsetFitter(design, estimator="auto")
+    fit = auto.els(np.arange(design.p), warn=False)
+    assert auto.use_pem and isinstance(fit, PemFit)
+    s3 = system_s3(1)
+    d3 = Design(parse_spec(s3.spec).terms, s3.record)
+    auto3 = SubsetFitter(d3, estimator="auto")
+    fit3 = auto3.els(np.arange(d3.p))
+    assert not auto3.use_pem and not isinstance(fit3, PemFit) and fit3.converged
+
+
+def test_bootstrap_spread_of_a_pem_fit_matches_its_standard_errors(aero):
+    design, true_cols, _ = aero
+    from narmax.selection.bootstrap import BootstrapTester
+
+    fitter = SubsetFitter(design, estimator="pem")
+    fit = fitter.els(np.array(true_cols))
+    tester = BootstrapTester(fitter, 400, 11, level=0.05, alpha=0.05)
+    sd = tester.replicates(fit).std(axis=1, ddof=1)
+    ratio = sd / fit.std_errors()
+    assert np.all((ratio > 0.8) & (ratio < 1.2)), ratio
+
+
+def test_detection_on_the_aeroelastic_system_finds_the_dominant_structure(aero):
+    design, true_cols, _ = aero
+    res = select_structure(design, method="ttest", alpha=0.05, estimator="pem", correction="none")
+    sel = set(res.selected.tolist())
+    strong = [c for c, n in zip(true_cols, range(16), strict=True) if n < 4 or n >= 12]  # z and e lags
+    assert set(strong) <= sel
+    assert res.els.refinement == "pem"
+
+
+def test_burn_in_mask_is_bounded_by_record_length(aero):
+    design, true_cols, coef = aero
+    theta = np.zeros(design.p)
+    theta[true_cols] = coef
+    keep = burn_in_mask(design, np.arange(design.p), theta)
+    assert 10 * design.max_lag <= int((~keep).sum()) <= design.n_rows // 5
+
+
+def test_unknown_estimator_is_a_one_line_error(aero):
+    design, _, _ = aero
+    with pytest.raises(ParameterError, match="estimator must be one of"):
+        SubsetFitter(design, estimator="newton")
+    with pytest.raises(ParameterError, match="option 'estimator'"):
+        select_structure(design, method="ttest", estimator="newton")
