@@ -569,6 +569,24 @@ class SubsetFitter:
             return fit
         if self.use_pem:
             return self._pem(cols, start, initial_errors, max_iter, pem_step_tol)
+        auto = self.estimator == "auto"
+        shared = auto and start is None and initial_errors is None and not extra
+        if shared:
+            # a cold "auto" fit is the same computation in every fitter of this design: share it
+            cache = self.design.__dict__.setdefault("_auto_cold_fits", {})
+            key = (self.residual_mode, tuple(int(c) for c in cols), max_iter, tol, pem_step_tol)
+            if key in cache:
+                fit = copy.copy(cache[key])
+                self.use_pem = self.use_pem or isinstance(fit, PemFit)
+                return fit
+            fit = self._els_iterations(cols, None, None, extra, max_iter, tol, warn, pem_step_tol)
+            cache[key] = fit
+            return copy.copy(fit)
+        return self._els_iterations(cols, start, initial_errors, extra, max_iter, tol, warn, pem_step_tol)
+
+    def _els_iterations(self, cols, start, initial_errors, extra, max_iter, tol, warn, pem_step_tol) -> SubsetFit:
+        """The ELS loop of :meth:`els` (handing over to prediction error under ``estimator="auto"``)."""
+        noise = self.noise_mask[cols]
         first = None
         if (
             start is not None

@@ -202,7 +202,7 @@ class _ErrorRecursion:
         if all(t.signals <= {"e"} for t in terms) and hasattr(design, "_fixed"):
             self.encoded = _compile_feedback([list(t.factors) for t in terms])
         if self.encoded is not None:
-            self.fixed = np.ascontiguousarray(design._fixed[:, cols[self.proc]])
+            self.full_theta = np.zeros(design.p)  # process part = fixed columns @ θ scattered over all columns
             self.targets = [np.asarray(r.z, dtype=float) for r in design.records]
 
     def __call__(self, theta: np.ndarray) -> tuple[np.ndarray, float]:
@@ -216,7 +216,8 @@ class _ErrorRecursion:
             if self.encoded is None:
                 eps = prediction_errors(design, self.cols, theta)
             else:
-                x = self.fixed @ theta[self.proc]
+                self.full_theta[self.cols[self.proc]] = theta[self.proc]
+                x = design._fixed @ self.full_theta
                 start = design.max_lag
                 parts = []
                 for r, lo, hi, target in zip(
@@ -407,14 +408,16 @@ def score_f(fitter: SubsetFitter, fit: PemFit, candidates) -> tuple[np.ndarray, 
     dof = fit.dof - 1
     eps = fit.residuals
     col2 = np.einsum("ij,ij->j", x, x)
+    xe = x.T @ eps
     if k:
-        coef = scipy.linalg.cho_solve((fit.ra, False), fit.g.T @ x, check_finite=False)
-        w = x - fit.g @ coef
+        # w = x − G(GᵀG)⁻¹Gᵀx without forming it: ‖w‖² = ‖x‖² − ‖R⁻ᵀGᵀx‖², wᵀε = xᵀε − (R⁻ᵀGᵀx)ᵀ(R⁻ᵀGᵀε)
+        a = scipy.linalg.solve_triangular(fit.ra, fit.g.T @ x, trans="T", check_finite=False)
+        b = scipy.linalg.solve_triangular(fit.ra, fit.g.T @ eps, trans="T", check_finite=False)
+        nrm2 = col2 - np.einsum("ij,ij->j", a, a)
+        gv = xe - a.T @ b
     else:
-        w = x
-    nrm2 = np.einsum("ij,ij->j", w, w)
-    ok = np.isfinite(nrm2) & (nrm2 > 1e-12 * np.maximum(col2, np.finfo(float).tiny))
-    gv = w.T @ eps
+        nrm2, gv = col2, xe
+    ok = np.isfinite(nrm2) & (nrm2 > 1e-8 * np.maximum(col2, np.finfo(float).tiny))
     drss = np.where(ok, gv * gv / np.where(ok, nrm2, 1.0), 0.0)
     out = np.full(cand.size, np.nan)
     new_rss = np.maximum(fit.rss - drss, np.finfo(float).tiny)
