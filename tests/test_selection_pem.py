@@ -144,3 +144,44 @@ def test_unknown_estimator_is_a_one_line_error(aero):
         SubsetFitter(design, estimator="newton")
     with pytest.raises(ParameterError, match="option 'estimator'"):
         select_structure(design, method="ttest", estimator="newton")
+
+
+def test_a_method_gives_the_same_model_whether_or_not_another_ran_first(aero):
+    """Cold fits are shared through the design; the result must not depend on it."""
+    design, _, _ = aero
+    first = select_structure(design, method="bootstrap", estimator="auto", correction="none", seed=1)
+    after = select_structure(design, method="ttest", estimator="auto", correction="none")
+    rec = design.records
+    fresh = Design(design.terms, rec, max_lag=design.max_lag)
+    alone = select_structure(fresh, method="ttest", estimator="auto", correction="none")
+    assert first.els.refinement == "pem"
+    np.testing.assert_array_equal(after.selected, alone.selected)
+    np.testing.assert_array_equal(after.els.theta, alone.els.theta)
+
+
+def test_long_data_use_a_coarse_start_and_still_reach_the_truth():
+    rec, terms, coef = get_system("aeroelastic").simulate(42000, 20.0, 7)
+    design = Design(parse_spec(SPEC).terms, [rec])
+    fitter = SubsetFitter(design, estimator="pem")
+    fit = fitter.els(np.arange(design.p))
+    assert fitter._coarse is not None and fitter._coarse.n == 10_000
+    assert fit.converged and fit.iterations <= 8  # the coarse fit did the long walk
+    true_cols = [design.term_names.index(t) for t in terms]
+    z = (fit.theta[true_cols] - coef) / fit.std_errors()[true_cols]
+    assert np.max(np.abs(z)) < 4.0, z
+
+
+def test_cli_fit_reports_the_estimator(tmp_path):
+    from narmax.cli import main
+
+    csv = tmp_path / "sim.csv"
+    assert main(["simulate", "aeroelastic", "--n", "6000", "--snr-db", "20", "--seed", "2", "--out", str(csv)]) == 0
+    out = tmp_path / "fit.json"
+    code = main(["fit", str(csv), "--input", "u", "--output", "z", "--method", "ttest", "--estimator", "pem",
+                 "--json", str(out)])
+    assert code == 0
+    import json
+
+    els = json.loads(out.read_text())["els"]
+    assert els["estimator"] == "pem" and els["pem_iterations"] >= 1
+    assert main(["fit", str(csv), "--input", "u", "--output", "z", "--estimator", "newton"]) == 2

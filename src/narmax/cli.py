@@ -85,10 +85,13 @@ def _load(path: str, inputs: list[str], output: str, **kw):
               help="Anti-aliased decimation factor.")
 @click.option("--remove-mean/--keep-mean", default=False, show_default=True, help="Remove column means first.")
 @click.option("--max-iter", type=click.IntRange(min=1), default=50, show_default=True, help="ELS iteration limit.")
+@click.option("--estimator", type=click.Choice(["auto", "els", "pem"]), default="auto", show_default=True,
+              help="Estimator of models with noise terms: ELS, prediction error (Gauss-Newton), or ELS that "
+                   "switches to prediction error when it does not converge.")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the result JSON here.")
 @click.option("--model-out", type=click.Path(dir_okay=False), help="Write the model JSON (load with NarmaxModel.load).")
 def fit(data, inputs, output, spec, method, alpha, n_bootstrap, seed, validation, split, decimate,
-        remove_mean, max_iter, json_path, model_out) -> None:
+        remove_mean, max_iter, estimator, json_path, model_out) -> None:
     """Structure detection (or, with --method none, estimation of the whole candidate set) on DATA.
 
     DATA is a CSV, MAT or Parquet file.
@@ -112,7 +115,7 @@ def fit(data, inputs, output, spec, method, alpha, n_bootstrap, seed, validation
     if validation:
         val = [_load(validation, cols, output, **kw)]
     est = NarmaxRegressor(candidates=spec, method=method, alpha=alpha, n_bootstrap=n_bootstrap, seed=seed,
-                          max_iter=max_iter)
+                          max_iter=max_iter, method_options={"estimator": estimator})
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         est.fit([record])

@@ -298,7 +298,14 @@ def fit_result_dict(
         "sigma2": float(model.sigma2),
         "dof": int(model.dof),
         "n_inputs": model.n_inputs,
-        "els": {"iterations": int(sel.els.iterations), "converged": bool(sel.els.converged)},
+        "els": {
+            "iterations": int(sel.els.iterations),
+            "converged": bool(sel.els.converged),
+            # the final model's estimator: "els", or "pem" (Gauss–Newton prediction error; then
+            # `iterations` counts ELS refits before it and `pem_iterations` its steps)
+            "estimator": "pem" if sel.els.refinement == "pem" else "els",
+            "pem_iterations": int(sel.els.refine_iterations),
+        },
         "equation": model.equation(),
         "fit": model.fit_metrics(records),
         "history": sel.history,
