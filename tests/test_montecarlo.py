@@ -173,7 +173,7 @@ def test_config_dict_and_tasks() -> None:
 def test_realizations_are_unique_and_shared_by_all_methods(tmp_path: Path, test_methods: None) -> None:
     truth = small_config(system="billings").true_terms
     cfg = small_config(system="billings", runs=2, methods=["none", "oracle"],
-                       method_options={"oracle": {"terms": truth}})
+                       method_options={"oracle": {"terms": truth}, "none": {"estimator": "els"}})
     run_montecarlo(cfg, store_path=str(tmp_path / "s.db"), progress=False)
     stored = payloads_without_timing(tmp_path / "s.db")
     system = get_system("billings")

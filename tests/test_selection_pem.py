@@ -185,3 +185,17 @@ def test_cli_fit_reports_the_estimator(tmp_path):
     els = json.loads(out.read_text())["els"]
     assert els["estimator"] == "pem" and els["pem_iterations"] >= 1
     assert main(["fit", str(csv), "--input", "u", "--output", "z", "--estimator", "newton"]) == 2
+
+
+def test_method_none_hands_over_to_prediction_error_where_els_fails(aero):
+    design, true_cols, coef = aero
+    res = select_structure(design, method="none")
+    assert res.els.refinement == "pem" and res.info["estimator"] == "pem"
+    z = (res.els.theta[true_cols] - coef) / res.std_errors[true_cols]
+    assert np.max(np.abs(z)) < 4.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        plain = select_structure(design, method="none", estimator="els")
+    assert plain.els.refinement == "none" and not plain.els.converged
+    with pytest.raises(ParameterError, match="option 'estimator' of method 'none'"):
+        select_structure(design, method="none", estimator="newton")

@@ -220,10 +220,27 @@ def select_structure(
 def _no_selection(
     design: Design, *, alpha: float, n_bootstrap: int, seed, forced, **options
 ) -> SelectionResult:
-    """Estimate the whole candidate set by ELS (no structure detection)."""
-    els = extended_least_squares(design, **_els_options(options))
+    """Estimate the whole candidate set (no structure detection) by ELS or prediction error.
+
+    ``estimator="els"`` is the core ELS; ``"auto"`` (default) the same, handing over to the selection
+    layer's prediction-error fit when ELS does not converge; ``"pem"`` the prediction-error fit.
+    """
+    from ._fitter import ESTIMATORS, SubsetFitter
+
+    estimator = options.pop("estimator", "auto")
+    if estimator not in ESTIMATORS:
+        raise ParameterError(f"option 'estimator' of method 'none' must be one of {', '.join(ESTIMATORS)}; "
+                             f"got {estimator!r}")
+    kw = _els_options(options)
+    els = None
+    if estimator != "pem":
+        els = extended_least_squares(design, **kw, warn=estimator == "els")
+    if els is None or (estimator == "auto" and not els.converged and design.noise_mask.any()):
+        fitter = SubsetFitter(design, kw.get("residuals", "regression"), estimator="pem")
+        fit = fitter.els(np.arange(design.p), max_iter=kw.get("max_iter", 50))
+        els = fitter.to_els_result(fit)
     se, lo, hi = t_intervals(els, alpha)
-    info = {"els_iterations": els.iterations, "els_converged": els.converged}
+    info = {"els_iterations": els.iterations, "els_converged": els.converged, "estimator": els.refinement}
     return SelectionResult("none", els.columns, els, se, lo, hi, [], info)
 
 

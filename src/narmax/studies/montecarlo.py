@@ -109,7 +109,7 @@ _SEED_SCHEME = (
 
 #: Modules whose code determines a realization's result; their source is fingerprinted (see ``code_fingerprint``).
 _RESULT_MODULES = ("data.py", "terms.py", "candidates.py", "regressors.py", "estimation.py", "recursion.py",
-                   "selection", "systems")
+                   "pem.py", "selection", "systems")
 
 
 def code_fingerprint() -> str:
