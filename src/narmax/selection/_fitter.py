@@ -206,7 +206,11 @@ class SubsetFitter:
         Gauss–Newton (:func:`narmax.selection._pem.pem_fit`); or ``"auto"``: ELS, and prediction
         error from the first sub-model on which ELS stalls, diverges or hits its iteration limit
         (ELS's convergence condition is a property of the data's noise model, so one failure
-        predicts the next).
+        predicts the next).  A deliberately capped screening fit (stepwise's two iterations) that
+        has not converged counts as a failure too: waiting for "ELS converged once" instead was
+        tried and measured worse — on the aeroelastic system a one-noise-term model's ELS converges,
+        the later capped fits then stay on non-converging ELS and 6 of 30 sampled realizations
+        (N = 40,000–60,000) went from exact or over to under.
     """
 
     def __init__(
