@@ -326,8 +326,10 @@ def extended_least_squares(
     refine : {"none", "auto", "pem"}, default "none"
         Prediction-error (Gauss–Newton) refinement, see :mod:`narmax.pem`.  ``"auto"`` switches to it
         when ELS has not converged after ``auto_switch`` iterations (or diverges), ``"pem"`` always
-        refines the ELS estimate, ``"none"`` is plain ELS.  The convergence test of the refinement
-        is a relative decrease of the prediction-error energy below ``tol``.  With ``"auto"`` a failed
+        refines the ELS estimate, ``"none"`` is plain ELS.  The refinement is
+        :func:`narmax.selection._pem.pem_fit` (burn-in rows, started from the ELS
+        iterate); it has converged when its last step moved every coefficient by less than 0.05
+        standard errors.  With ``"auto"`` a failed
         refinement (unstable error recursion) falls back to the ELS estimate with a warning.  The
         default is plain ELS, the paper's estimator; see docs/estimation.md for when to refine.
     auto_switch : int, default 10
@@ -454,18 +456,22 @@ def stalled(changes: list[float], window: int) -> bool:
 
 
 def _refine(design, cols, theta0, els_iterations, changes, max_iter, tol, warn, limit) -> ELSResult:
-    from .pem import gauss_newton
+    """Finish an ELS estimate by the selection layer's prediction-error fit (one implementation for both)."""
+    from .selection._fitter import SubsetFitter
+    from .selection._pem import PEM_MAX_ITER, pem_fit
 
-    theta, eps, fit, psi_eff, gn_it, gn_conv, excluded = gauss_newton(design, cols, theta0, max_iter=max_iter, tol=tol)
-    energy = float(eps @ eps)
-    if not np.isfinite(energy) or energy > limit:
+    fitter = SubsetFitter(design, estimator="pem")
+    fit = pem_fit(fitter, cols, theta0, max_iter=min(max_iter, PEM_MAX_ITER), keep=fitter.pem_rows())
+    if fit.rss > limit:
         raise ELSDivergenceError(
-            f"prediction-error estimation diverged: residual energy {energy:.3g} exceeds 1e6 times the output energy"
+            f"prediction-error estimation diverged: residual energy {fit.rss:.3g} exceeds 1e6 times the output energy"
         )
-    if not gn_conv and warn:
+    if not fit.converged and warn:
         warnings.warn(
-            f"prediction-error refinement did not converge in {max_iter} Gauss-Newton iterations",
+            f"prediction-error refinement did not converge in {fit.iterations} Gauss-Newton iterations",
             ConvergenceWarning,
             stacklevel=3,
         )
-    return ELSResult(cols, theta, eps, fit, psi_eff, els_iterations, gn_conv, changes, "pem", gn_it, excluded)
+    res = fitter.to_els_result(fit)
+    return ELSResult(cols, fit.theta.copy(), res.residuals, res.fit, res.psi, els_iterations, fit.converged,
+                     changes, "pem", fit.iterations, res.excluded_rows)

@@ -1,4 +1,4 @@
-"""Prediction-error refinement of ELS (Gauss–Newton on the one-step prediction errors).
+"""Prediction-error gradient of a NARMAX sub-model: the error filter and the filtered regressors.
 
 Pseudo-linear ELS converges only when the noise model satisfies a strictly-positive-real
 condition (1/C(q) − 1/2 SPR for a linear MA part).  Output-additive noise on a lightly damped
@@ -6,16 +6,17 @@ structure violates it: the noise polynomial of the true model equals the AR poly
 whose roots lie next to the unit circle, and ELS then oscillates (measured on the paper's
 aeroelastic system: a relative residual change of ~0.1 per iteration after hundreds of
 iterations, estimates 60–140 standard errors off).  The paper names PEM — the true gradient — as
-the alternative; this module supplies it as a refinement started from the ELS iterate.
+the alternative.  This module holds its building blocks; the Gauss–Newton fit that uses them is
+:func:`narmax.selection._pem.pem_fit` (behind ``estimator="pem"|"auto"`` in structure detection and
+``refine="pem"|"auto"`` in :func:`narmax.estimation.extended_least_squares`).
 
 The gradient of ε(n; θ) = z(n) − Σ_j θ_j ψ_j(n; ε) is the recursion
 
     g(n) = −ψ(n) − Σ_l D_l(n) g(n − l),   D_l(n) = Σ_j θ_j ∂ψ_j(n)/∂ε(n − l),
 
-a time-varying filter of the regressors (for a linear noise model, filtering by 1/C(q)).  Each
-Gauss–Newton step solves min ‖ε + GΔ‖ by QR with step halving (the prediction-error energy must
-fall and stay finite).  The covariance σ̂²(GᵀG)⁻¹ is the asymptotically correct one, where the
-ELS value σ̂²(ΨᵀΨ)⁻¹ is optimistic for the AR terms.
+a time-varying filter of the regressors (for a linear noise model, filtering by 1/C(q)).  The
+covariance σ̂²(GᵀG)⁻¹ is the asymptotically correct one, where the ELS value σ̂²(ΨᵀΨ)⁻¹ is
+optimistic for the AR terms.
 """
 
 from __future__ import annotations
@@ -23,8 +24,6 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from .errors import ELSDivergenceError, RankDeficientError
-from .estimation import LSFit, lstsq_qr
 from .recursion import design_prediction_errors
 from .regressors import Design, _atom_column, _term_column, record_signals
 from .terms import BasisCall, Lagged
@@ -32,7 +31,6 @@ from .terms import BasisCall, Lagged
 __all__ = [
     "prediction_errors",
     "gradient",
-    "gauss_newton",
     "filter_coefficients",
     "ar_filter",
     "basis_of_errors",
@@ -188,99 +186,3 @@ def _spectral_radius(design: Design, cols: np.ndarray, theta: np.ndarray, signal
     for k, v in coef.items():
         poly[k] = sign * v
     return float(np.max(np.abs(np.roots(poly)))) if len(poly) > 1 else 0.0
-
-
-def burn_in_rows(design: Design, cols: np.ndarray, theta: np.ndarray) -> int:
-    """Rows at the start of each record left out of the prediction-error criterion.
-
-    The recursion starts with zero pre-sample errors; the mismatch rings through the noise model's
-    inverse, which for output noise on a lightly damped system has the AR poles (radius ρ near 1).
-    The first ⌈log(1e-6)/log ρ⌉ rows (ρ: the larger of the AR and noise polynomials' root radii,
-    capped below 1) carry that transient; at least 10 × the largest lag, at most a fifth of the
-    shortest record's rows.
-    """
-    rho = max(_spectral_radius(design, cols, theta, "z"), _spectral_radius(design, cols, theta, "e"))
-    rho = min(max(rho, 0.5), 0.9995)
-    rows = int(np.ceil(np.log(1e-6) / np.log(rho)))
-    lo = 10 * max(design.max_lag, 1)
-    hi = max(min(design.row_counts) // 5, 1)
-    return int(min(max(rows, lo), hi))
-
-
-def gauss_newton(
-    design: Design,
-    cols: np.ndarray,
-    theta0: np.ndarray,
-    *,
-    max_iter: int = 30,
-    tol: float = 1e-8,
-) -> tuple[np.ndarray, np.ndarray, LSFit, np.ndarray, int, bool, int]:
-    """Minimise the one-step prediction-error energy from ``theta0`` by damped Gauss–Newton.
-
-    Returns
-    -------
-    theta, eps, fit, psi_eff, iterations, converged, excluded
-        ``eps`` is zero on the burn-in rows (``excluded`` in all, see :func:`burn_in_rows`); ``fit`` is
-        the QR least-squares fit of Ψ_eff = −G (so that θ* = θ̂ + R⁻¹Qᵀε* is the
-        linearised re-estimate for a resampled error ε*), with residuals ``eps``.
-    """
-    names = [design.term_names[c] for c in cols]
-    theta = np.asarray(theta0, dtype=float).copy()
-    burn = burn_in_rows(design, cols, theta)
-    keep = np.ones(design.n_rows, dtype=bool)
-    for lo in design.offsets[:-1]:
-        keep[lo : lo + burn] = False
-
-    def errors(th: np.ndarray) -> np.ndarray:
-        return np.where(keep, prediction_errors(design, cols, th), 0.0)
-
-    eps = errors(theta)
-    v = float(eps @ eps)
-    if not np.isfinite(v):
-        theta = theta.copy()
-        noise = design.noise_mask[cols]
-        theta[noise] = 0.0  # no error feedback: the recursion is trivially stable
-        eps = errors(theta)
-        v = float(eps @ eps)
-    converged = False
-    it = 0
-    for it in range(1, max_iter + 1):  # noqa: B007 - `it` is reported after the loop
-        with np.errstate(all="ignore"):
-            g = gradient(design, cols, theta, eps) * keep[:, None]
-        if not np.all(np.isfinite(g)):
-            break  # the linearised error recursion is unstable here: keep the last accepted estimate
-        try:
-            step = lstsq_qr(-g, eps, names).theta
-        except RankDeficientError:
-            break  # solves min ‖eps − (−G)Δ‖ = min ‖eps + GΔ‖
-        mu = 1.0
-        accepted = False
-        while mu > 1e-4:
-            cand = theta + mu * step
-            with np.errstate(all="ignore"):
-                e_new = errors(cand)
-                v_new = float(e_new @ e_new)
-            if np.isfinite(v_new) and v_new <= v:
-                accepted = True
-                break
-            mu *= 0.5
-        if not accepted:
-            converged = True  # no descent direction left at this resolution
-            break
-        rel = (v - v_new) / max(v, np.finfo(float).tiny)
-        theta, eps, v = cand, e_new, v_new
-        if rel < tol:
-            converged = True
-            break
-    with np.errstate(all="ignore"):
-        g = gradient(design, cols, theta, eps) * keep[:, None]
-    if not np.all(np.isfinite(g)):
-        raise ELSDivergenceError("prediction-error estimation failed: the error recursion of the model is unstable")
-    fit = lstsq_qr(-g, -g @ theta + eps, names)
-    # fit.theta equals theta to round-off; keep the Gauss–Newton value and its true residuals
-    fit.theta = theta.copy()
-    fit.residuals = eps
-    fit.rss = float(eps @ eps)
-    fit.dof = int(keep.sum()) - len(cols)
-    fit.sigma2 = fit.rss / fit.dof
-    return theta, eps, fit, -g, it, converged, int(design.n_rows - keep.sum())

@@ -846,8 +846,9 @@ class SubsetFitter:
             q = self.explicit_q(fit)
             ls = LSFit(fit.theta.copy(), fit.residuals.copy(), fit.rss, fit.dof, fit.rss / fit.dof, q,
                        fit.ra.copy(), fit.pa.copy())
+            excluded = 0 if fit.keep is None else int((~fit.keep).sum())
             return ELSResult(fit.cols.copy(), fit.theta.copy(), fit.residuals.copy(), ls, fit.g, 0,
-                             fit.converged, [], "pem", fit.iterations, 0)
+                             fit.converged, [], "pem", fit.iterations, excluded)
         psi = self.design.matrix(fit.eps_in, fit.cols)
         k = fit.k
         dof = self.n - k
