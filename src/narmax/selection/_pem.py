@@ -64,10 +64,7 @@ def pem_gradient(fitter: SubsetFitter, fit: SubsetFit, psi: np.ndarray | None = 
     if psi is None:
         psi = fitter.design.matrix(fit.eps_in, fit.cols)
     lags, a = filter_coefficients(fitter, fit)
-    if lags.size == 0:
-        return psi
-    offsets = np.asarray(fitter.design.offsets, dtype=np.int64)
-    return ar_filter(np.ascontiguousarray(psi), lags.astype(np.int64), a, offsets)
+    return _filtered(fitter.design, psi, lags, a, None)
 
 
 def els_factor(fitter: SubsetFitter, fit: SubsetFit, q: np.ndarray | None = None) -> np.ndarray | None:
@@ -134,7 +131,7 @@ def _gradient_matrix(design: Design, cols: np.ndarray, theta: np.ndarray, eps: n
 
 
 def _regressor_buffer(design: Design, cols: np.ndarray) -> np.ndarray:
-    """A C-ordered Ψ of the sub-model with its process columns filled (noise columns: see below)."""
+    """A C-ordered Ψ of the sub-model: process columns filled, noise columns zero (see :func:`_fill_noise_columns`)."""
     return np.ascontiguousarray(design.matrix(None, cols))
 
 
@@ -171,7 +168,7 @@ def _scaled_cholesky(g: np.ndarray, names: list[str]) -> tuple[np.ndarray, np.nd
     except np.linalg.LinAlgError:
         r = None
     if r is None or np.min(np.abs(np.diag(r))) < _RANK_RTOL:
-        # name the culprit with the pivoted QR of the (small) scaled Gram matrix's square root
+        # name the culprit: the largest component of the eigenvector of the smallest eigenvalue
         w, v = np.linalg.eigh(a)
         j = int(np.argmax(np.abs(v[:, 0])))
         partners = [names[i] for i in np.argsort(-np.abs(v[:, 0]))[1:4] if abs(v[i, 0]) > 1e-3]
