@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import hashlib
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
@@ -665,36 +666,38 @@ class SubsetFitter:
         keep = self.pem_rows()
         if isinstance(start, PemFit) and start.k:
             theta0 = _reduced_start(start, cols)
-            added = set(int(c) for c in cols) - set(int(c) for c in start.cols)
-            coarse = self._coarse_fitter() if added else None
-            if coarse is not None:
+            if set(int(c) for c in cols) - set(int(c) for c in start.cols):
                 # a new term starts at zero, possibly far from its estimate (a new noise lag moves the
                 # whole noise model): find the way on the coarse rows first
-                with contextlib.suppress(NarmaxError, np.linalg.LinAlgError):
-                    theta0 = pem_fit(coarse, cols, theta0, keep=coarse.pem_rows(), **opts).theta
+                theta0 = self._coarse_start(cols, theta0, opts)
             return pem_fit(self, cols, theta0, keep=keep, **opts)
         cache = self.design.__dict__.setdefault("_pem_cold_fits", {})
         key = (self.residual_mode, tuple(int(c) for c in cols), iters, opts["step_tol"],
                None if start is None else start.theta.tobytes(),
-               None if initial_errors is None else hash(np.asarray(initial_errors).tobytes()))
+               None if initial_errors is None else hashlib.sha1(np.asarray(initial_errors).tobytes()).digest())
         if key in cache:
             return copy.copy(cache[key])
         if start is not None and start.k:
-            where = {int(c): i for i, c in enumerate(start.cols)}
-            theta0 = np.array([start.theta[where[int(c)]] if int(c) in where else 0.0 for c in cols])
+            theta0 = _theta_on(start, cols)
         else:
             proc = cols[~self.noise_mask[cols]]
-            fit0 = self.ls(cols, initial_errors) if initial_errors is not None else self.ls(proc)
-            where = {int(c): i for i, c in enumerate(fit0.cols)}
-            theta0 = np.array([fit0.theta[where[int(c)]] if int(c) in where else 0.0 for c in cols])
-        coarse = self._coarse_fitter()
-        if coarse is not None:
-            with contextlib.suppress(NarmaxError, np.linalg.LinAlgError):
-                theta0 = pem_fit(coarse, cols, theta0, keep=coarse.pem_rows(), **opts).theta
+            theta0 = _theta_on(self.ls(cols, initial_errors) if initial_errors is not None else self.ls(proc), cols)
+        theta0 = self._coarse_start(cols, theta0, opts)
         self.n_pem += 1
         fit = pem_fit(self, cols, theta0, keep=keep, **opts)
         cache[key] = fit
         return copy.copy(fit)
+
+    def _coarse_start(self, cols: np.ndarray, theta0: np.ndarray, opts: dict) -> np.ndarray:
+        """``theta0`` refined by a prediction-error fit on the coarse rows (unchanged for short data or on failure)."""
+        from ._pem import pem_fit
+
+        coarse = self._coarse_fitter()
+        if coarse is None:
+            return theta0
+        with contextlib.suppress(NarmaxError, np.linalg.LinAlgError):
+            return pem_fit(coarse, cols, theta0, keep=coarse.pem_rows(), **opts).theta
+        return theta0
 
     def pem_rows(self) -> np.ndarray:
         """Rows of the prediction-error criterion: all but a start-up burn-in (the same for every sub-model).
@@ -880,6 +883,12 @@ class SubsetFitter:
         )
 
 
+def _theta_on(fit: SubsetFit, cols: np.ndarray) -> np.ndarray:
+    """``fit``'s coefficients on the columns ``cols`` (zero where ``fit`` has no such term)."""
+    where = {int(c): i for i, c in enumerate(fit.cols)}
+    return np.array([fit.theta[where[int(c)]] if int(c) in where else 0.0 for c in cols])
+
+
 def _reduced_start(start: PemFit, cols: np.ndarray) -> np.ndarray:
     """Start for a prediction-error fit of ``cols`` from the fit ``start`` of another sub-model.
 
@@ -889,7 +898,8 @@ def _reduced_start(start: PemFit, cols: np.ndarray) -> np.ndarray:
     """
     where = {int(c): i for i, c in enumerate(start.cols)}
     kept = [where[int(c)] for c in cols if int(c) in where]
-    dropped = [i for i in range(start.k) if int(start.cols[i]) not in set(int(c) for c in cols)]
+    in_cols = set(int(c) for c in cols)
+    dropped = [i for i in range(start.k) if int(start.cols[i]) not in in_cols]
     theta_s = start.theta[kept].copy()
     if dropped and kept:
         gram = start.ra.T @ start.ra  # Ψ̃ᵀΨ̃ of ``start`` (pa is the identity)

@@ -231,11 +231,6 @@ class _ErrorRecursion:
         return eps, (v if np.isfinite(v) else np.inf)
 
 
-def _errors(design: Design, cols: np.ndarray, theta: np.ndarray, keep: np.ndarray | None = None):
-    """Prediction errors at ``theta`` and their energy on the rows in ``keep`` (see :class:`_ErrorRecursion`)."""
-    return _ErrorRecursion(design, np.asarray(cols, dtype=int), keep)(np.asarray(theta, dtype=float))
-
-
 BURN_IN_DECAY = 1e-4
 """The burn-in rows of :func:`burn_in_mask` let the start-up transient decay to this fraction."""
 
