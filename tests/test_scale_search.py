@@ -180,12 +180,21 @@ def test_bad_method_option_is_raised_not_stored(scenario):
                         sz="1.0", se="1.0", method_options={"no_such_option": 1})
 
 
-def test_blas_threads_are_restored():
-    controls = ss._blas_controls()
-    before = [get() for get, _ in controls]
-    with ss._SingleThreadedBlas():
-        assert all(get() == 1 for get, _ in controls)
-    assert [get() for get, _ in controls] == before
+def test_blas_threads_are_limited_and_restored():
+    from threadpoolctl import threadpool_info
+
+    from narmax.parallel import blas_threads, single_threaded_blas
+
+    def counts():
+        return [(d["filepath"], d["num_threads"]) for d in threadpool_info() if d["user_api"] == "blas"]
+
+    before = counts()
+    assert before, "no BLAS library found: the limit would be untested"
+    with blas_threads(2):
+        with single_threaded_blas():
+            assert all(n == 1 for _, n in counts())
+        assert all(n == min(2, b) or n == 2 for (_, n), (_, b) in zip(counts(), before, strict=True))
+    assert counts() == before
 
 
 def test_results_do_not_depend_on_workers(scenario):

@@ -46,8 +46,8 @@ from ..estimation import (
     stalled,
     warn_not_converged,
 )
+from ..parallel import worker_count
 from ..regressors import Design, _term_column, record_signals
-from ._threads import worker_count
 
 __all__ = ["SubsetFitter", "SubsetFit", "PemFit", "ESTIMATORS"]
 

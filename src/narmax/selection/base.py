@@ -27,9 +27,9 @@ import numpy as np
 
 from ..errors import NarmaxError, ParameterError
 from ..estimation import ELSResult, check_alpha, extended_least_squares, parameter_stats
+from ..parallel import single_threaded_blas
 from ..regressors import Design
 from ..terms import Term
-from ._threads import single_threaded_blas
 
 __all__ = [
     "SelectionResult",

@@ -50,11 +50,11 @@ from scipy import stats
 
 from ..data import Record
 from ..errors import NarmaxError, ParameterError
+from ..parallel import as_seed_sequence, worker_count
 from ..regressors import Design, _term_column, record_signals
 from ..terms import Term
 from ._fitter import PemFit, SubsetFit, SubsetFitter
 from ._pem import cached_els_factor
-from ._threads import worker_count
 from .base import SelectionResult, register_method
 from .elimination import OptionParser, Significance, per_term_level
 from .strategy import run_backward
@@ -80,17 +80,6 @@ _QUANTILE_METHODS = (
 
 REPLICATE_BLOCK = 25
 """Replicates per block of the bootstrap product (the unit of work of one thread)."""
-
-
-def as_seed_sequence(seed) -> np.random.SeedSequence:
-    """A :class:`numpy.random.SeedSequence` from an int, a SeedSequence or None (fresh entropy)."""
-    if isinstance(seed, np.random.SeedSequence):
-        return seed
-    if seed is None:
-        return np.random.SeedSequence()
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
-        raise ParameterError(f"seed must be a non-negative integer, a SeedSequence or None; got {seed!r}")
-    return np.random.SeedSequence(int(seed))
 
 
 def min_replicates(level: float) -> int:

@@ -38,8 +38,6 @@ holds about the same number of runs in every cell, and its partial summary is me
 
 from __future__ import annotations
 
-import contextlib
-import ctypes
 import functools
 import io
 import math
@@ -47,7 +45,7 @@ import resource
 import sys
 import time
 import warnings
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -56,6 +54,7 @@ import numpy as np
 from ..candidates import CandidateSet, parse_spec
 from ..errors import NarmaxError, ParameterError, StoreError
 from ..estimation import check_alpha
+from ..parallel import single_threaded_blas
 from ..regressors import Design
 from ..selection import method_names, select_structure
 from ..systems.benchmarks import KnownSystem, get_system
@@ -474,63 +473,6 @@ def classify(selected: Sequence[str], true_terms: Sequence[str]) -> str:
     return "exact" if sel == truth else "over"
 
 
-def _openblas_handles() -> list[tuple[Any, Any]]:
-    """(get, set) thread-count functions of every OpenBLAS loaded in this process (Linux only)."""
-    handles = []
-    try:
-        with open("/proc/self/maps", encoding="utf-8", errors="replace") as f:
-            paths = {line.split()[-1] for line in f if "openblas" in line.lower() and "/" in line}
-    except OSError:
-        return handles
-    for path in sorted(paths):
-        try:
-            lib = ctypes.CDLL(path)
-        except OSError:
-            continue
-        for prefix in ("scipy_openblas", "openblas"):
-            for suffix in ("64_", ""):
-                get = getattr(lib, f"{prefix}_get_num_threads{suffix}", None)
-                put = getattr(lib, f"{prefix}_set_num_threads{suffix}", None)
-                if get is not None and put is not None:
-                    handles.append((get, put))
-                    break
-            else:
-                continue
-            break
-    return handles
-
-
-@contextlib.contextmanager
-def _blas_threads(n: int) -> Iterator[None]:
-    """Limit the BLAS thread pools to ``n`` threads (threadpoolctl if installed, else OpenBLAS via ctypes).
-
-    Results of a task must not depend on how many BLAS threads its process happens to have (multi-threaded
-    reductions sum in another order); and 2 workers on 2 cores gain nothing from more threads.
-    """
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:
-        threadpool_limits = None
-    if threadpool_limits is not None:
-        with threadpool_limits(limits=n, user_api="blas"):
-            yield
-        return
-    handles = _openblas_handles()
-    previous = []
-    for get, put in handles:
-        try:
-            previous.append((put, int(get())))
-            put(int(n))
-        except Exception:  # noqa: BLE001 - best effort; never fail a task over thread settings
-            continue
-    try:
-        yield
-    finally:
-        for put, value in previous:
-            with contextlib.suppress(Exception):
-                put(value)
-
-
 def _peak_rss_mb() -> float:
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     return peak / 1024.0 if sys.platform != "darwin" else peak / 1024.0**2  # KiB on Linux, bytes on macOS
@@ -604,7 +546,7 @@ def realization_task(arg: Mapping[str, Any]) -> dict[str, Any]:
             f"this worker runs different narmax code (fingerprint {code_fingerprint()[:12]}…) than the study was "
             f"configured with ({str(expected)[:12]}…); install the same narmax version on every worker"
         )
-    with _blas_threads(1):
+    with single_threaded_blas():
         system = get_system(arg["system"])
         seed: TaskSeed = arg["seed"]
         sim_seed, method_seed = seed.spawn(2)

@@ -75,6 +75,7 @@ from ..candidates import additive_candidates
 from ..data import Record, as_records
 from ..errors import NarmaxError, ParameterError, SpecError
 from ..model import NarmaxModel
+from ..parallel import single_threaded_blas
 from .runner import TaskSeed, run_tasks
 from .store import ResultStore
 
@@ -308,78 +309,6 @@ def combination_seed(seed: int, scales: Sequence[float]) -> int:
 # one task
 # ----------------------------------------------------------------------------------------------------------
 
-_BLAS_CONTROLS: list[tuple[Any, Any]] | None = None
-
-
-def _blas_controls() -> list[tuple[Any, Any]]:
-    """``(get, set)`` thread-count functions of every OpenBLAS loaded in this process (Linux; else none)."""
-    global _BLAS_CONTROLS
-    if _BLAS_CONTROLS is not None:
-        return _BLAS_CONTROLS
-    import ctypes
-
-    controls: list[tuple[Any, Any]] = []
-    try:
-        with open("/proc/self/maps", encoding="utf-8", errors="replace") as f:
-            paths = sorted({line.split()[-1] for line in f if "openblas" in line.lower() and ".so" in line})
-    except OSError:
-        paths = []
-    for path in paths:
-        try:
-            lib = ctypes.CDLL(path)
-        except OSError:
-            continue
-        for suffix in ("64_", "", "_64_", "_"):
-            get = getattr(lib, f"scipy_openblas_get_num_threads{suffix}", None) or getattr(
-                lib, f"openblas_get_num_threads{suffix}", None
-            )
-            put = getattr(lib, f"scipy_openblas_set_num_threads{suffix}", None) or getattr(
-                lib, f"openblas_set_num_threads{suffix}", None
-            )
-            if get is not None and put is not None:
-                get.restype = ctypes.c_int
-                put.argtypes = [ctypes.c_int]
-                controls.append((get, put))
-                break
-    _BLAS_CONTROLS = controls
-    return controls
-
-
-class _SingleThreadedBlas:
-    """Run BLAS/LAPACK single-threaded inside the block and restore the previous setting after.
-
-    One small least-squares problem per task gains nothing from BLAS threads, and on a busy machine
-    (or with one task per core) multi-threaded OpenBLAS spins and is many times slower.  Uses
-    ``threadpoolctl`` when installed, else the OpenBLAS thread functions through ctypes (Linux).
-    """
-
-    def __enter__(self) -> _SingleThreadedBlas:
-        self._ctx = None
-        self._saved: list[tuple[Any, int]] = []
-        try:
-            from threadpoolctl import threadpool_limits
-        except ImportError:
-            for get, put in _blas_controls():
-                try:
-                    self._saved.append((put, int(get())))
-                    put(1)
-                except Exception:  # noqa: BLE001 - best effort only
-                    continue
-        else:
-            self._ctx = threadpool_limits(1, user_api="blas")
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        if self._ctx is not None:
-            self._ctx.unregister()
-        for put, n in self._saved:
-            try:
-                put(n)
-            except Exception:  # noqa: BLE001 - best effort only
-                pass
-
-
-
 def _vaf_of(result: Mapping[str, Any], select: str) -> float:
     v = (result.get("validation_fit") or {}).get(f"{select}_vaf")
     try:
@@ -430,7 +359,7 @@ def run_combination(task: Mapping[str, Any]) -> dict[str, Any]:
         tol=task["tol"],
         method_options=dict(task.get("method_options") or {}) or None,
     )
-    with warnings.catch_warnings(record=True) as caught, _SingleThreadedBlas():
+    with warnings.catch_warnings(record=True) as caught, single_threaded_blas():
         warnings.simplefilter("always")
         try:
             with np.errstate(all="ignore"):
