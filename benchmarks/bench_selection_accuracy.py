@@ -39,6 +39,7 @@ from joblib import Parallel, delayed  # noqa: E402
 from narmax import Design, parse_spec  # noqa: E402
 from narmax.selection import select_structure  # noqa: E402
 from narmax.selection._known_systems import SYSTEMS  # noqa: E402
+from narmax.studies.classify import classify_structure  # noqa: E402
 
 # (label, method, options) — the default configuration of every method
 METHODS: list[tuple[str, str, dict]] = [
@@ -86,15 +87,6 @@ VARIANTS: list[tuple[str, str, dict]] = [
 MASTER_SEED = 20_240_613
 
 
-def classify(selected: set[str], truth: set[str]) -> str:
-    """exact / over / under (paper Sec. VI)."""
-    if selected == truth:
-        return "exact"
-    if truth <= selected:
-        return "over"
-    return "under"
-
-
 def run_realization(system: str, seed: np.random.SeedSequence, methods) -> dict:
     """All methods on one realization of one system."""
     sysobj = SYSTEMS[system](seed)
@@ -108,9 +100,8 @@ def run_realization(system: str, seed: np.random.SeedSequence, methods) -> dict:
             try:
                 res = select_structure(design, method, seed=seed.generate_state(1)[0].item(), **options)
                 sel = {design.term_names[i] for i in res.selected}
-                cls = classify(sel, truth)
-                extra = sorted(sel - truth)
-                missing = sorted(truth - sel)
+                verdict = classify_structure(sel, truth)
+                cls, extra, missing = verdict.verdict, list(verdict.spurious), list(verdict.missing)
             except Exception as exc:  # noqa: BLE001 - a failed detection counts as a failure
                 cls, extra, missing = "error", [repr(exc)], []
         out[label] = {"class": cls, "extra": extra, "missing": missing, "time": time.perf_counter() - t0}

@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 
 from narmax.cli import main
-from narmax.demo import classify_structure
+from narmax.studies.classify import classify_structure
 
 
 def test_simulate_writes_data_and_truth(tmp_path, capsys):
@@ -51,14 +51,9 @@ def test_demo_runs_end_to_end(tmp_path, capsys):
     assert code == 0
     assert "True model (16 terms)" in text and "Verdict:" in text and "validation (fresh data)" in text
     res = json.loads((out / "demo.json").read_text())
-    assert res["verdict"] in ("exact", "over", "under") and len(res["candidates"]) == 27
+    assert len(res["candidates"]) == 27 and len(res["true_terms"]) == 16
+    verdict = classify_structure(res["detected_terms"], res["true_terms"])
+    assert (res["verdict"], res["missing"], res["spurious"]) == (
+        verdict.verdict, list(verdict.missing), list(verdict.spurious))
+    assert f"Verdict: {res['verdict'].upper()}" in text
     assert (out / "fig2_io_slice.png").stat().st_size > 1000 and (out / "validation_free_run.png").exists()
-
-
-def test_classify_structure():
-    true = ["z(n-1)", "u(n-1)"]
-    assert classify_structure(["u(n-1)", "z(n-1)"], true)["verdict"] == "exact"
-    over = classify_structure(["u(n-1)", "z(n-1)", "u(n-2)"], true)
-    assert over["verdict"] == "over" and over["spurious"] == ["u(n-2)"]
-    under = classify_structure(["u(n-1)", "u(n-2)"], true)
-    assert under["verdict"] == "under" and under["missing"] == ["z(n-1)"] and under["spurious"] == ["u(n-2)"]

@@ -13,25 +13,11 @@ import pandas as pd
 
 from .candidates import parse_spec
 from .estimator import NarmaxRegressor
-from .terms import Term
+from .studies.classify import classify_structure
 
-__all__ = ["simulate_command", "demo_command", "run_demo", "classify_structure"]
+__all__ = ["simulate_command", "demo_command", "run_demo"]
 
 PAPER_CANDIDATES = "additive:nu=4,nz=4,ne=4,basis=tanh"
-
-
-def classify_structure(selected: list[str], true_terms: list[str]) -> dict[str, Any]:
-    """Classify a detected structure against the truth (paper Sec. VI).
-
-    ``exact``: only and all true terms; ``over``: all true terms plus spurious ones; ``under``:
-    some true term missing (spurious terms may be present as well).
-    """
-    sel = {str(Term.parse(t)) for t in selected}
-    true = {str(Term.parse(t)) for t in true_terms}
-    missing = sorted(true - sel, key=lambda t: Term.parse(t).sort_key())
-    spurious = sorted(sel - true, key=lambda t: Term.parse(t).sort_key())
-    verdict = "under" if missing else ("over" if spurious else "exact")
-    return {"verdict": verdict, "missing": missing, "spurious": spurious}
 
 
 def _system_from_options(fs, static_map, discretisation, feedthrough, allow_unstable):
@@ -126,7 +112,7 @@ def run_demo(out_dir: str | Path, *, n: int = 20000, snr_db: float = 10.0, seed:
         warnings.simplefilter("always")
         est.fit([ident.to_record()])
     model = est.model_
-    verdict = classify_structure(model.term_names, truth.terms)
+    verdict = classify_structure(model.term_names, truth.terms).to_dict()
     val_rec = valid.to_record()
     result: dict[str, Any] = {
         "n": n, "snr_db": snr_db, "seed": seed, "fs": system.fs, "method": method,

@@ -59,6 +59,7 @@ from ..regressors import Design
 from ..selection import method_names, select_structure
 from ..systems.benchmarks import KnownSystem, get_system
 from ..terms import Term
+from .classify import classify_structure
 from .runner import DEFAULT_CONNECT_TIMEOUT_S, TaskSeed, run_tasks
 from .store import ResultStore
 
@@ -69,7 +70,6 @@ __all__ = [
     "DEFAULT_METHODS",
     "LEVELS",
     "MonteCarloConfig",
-    "classify",
     "realization_task",
     "run_montecarlo",
     "summarize",
@@ -451,28 +451,6 @@ def _check_method_options(options: Any, methods: Sequence[str]) -> dict[str, dic
 # ============================================================================ one realization
 
 
-def classify(selected: Sequence[str], true_terms: Sequence[str]) -> str:
-    """Classify a selected structure against the true one (Sec. VI).
-
-    Parameters
-    ----------
-    selected : sequence of str
-        Canonical text of the selected terms.
-    true_terms : sequence of str
-        Canonical text of the true terms.
-
-    Returns
-    -------
-    str
-        ``"exact"`` (exactly the true terms), ``"over"`` (all true terms plus spurious ones) or ``"under"``
-        (at least one true term missing).
-    """
-    sel, truth = set(selected), set(true_terms)
-    if not truth <= sel:
-        return "under"
-    return "exact" if sel == truth else "over"
-
-
 def _peak_rss_mb() -> float:
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     return peak / 1024.0 if sys.platform != "darwin" else peak / 1024.0**2  # KiB on Linux, bytes on macOS
@@ -503,7 +481,7 @@ def _run_method(
     if sel is not None:
         terms = [design.term_names[int(i)] for i in sel.selected]
         out = {
-            "outcome": classify(terms, truth),
+            "outcome": classify_structure(terms, truth).verdict,
             "terms": terms,
             "coefficients": [float(c) for c in sel.els.theta],
             "els_iterations": int(sel.els.iterations),
@@ -772,7 +750,7 @@ def summarize(
             exact_theta: list[dict[str, float]] = []
             for p in payloads:
                 res = p["methods"][method]
-                outcome = "failed" if res["outcome"] == "failed" else classify(res["terms"], truth)
+                outcome = "failed" if res["outcome"] == "failed" else classify_structure(res["terms"], truth).verdict
                 counts[outcome] += 1
                 if outcome == "failed":
                     continue
