@@ -23,6 +23,7 @@ from narmax.selection import t_intervals
 from narmax.selection.base import SelectionResult
 from narmax.studies import montecarlo as mc
 from narmax.studies.montecarlo import (
+    DEFAULT_METHODS,
     MonteCarloConfig,
     format_table,
     frequencies_csv,
@@ -33,7 +34,7 @@ from narmax.studies.montecarlo import (
 )
 from narmax.studies.runner import TaskSeed
 from narmax.studies.store import ResultStore
-from narmax.systems.benchmarks import Realization, get_system, system_names
+from narmax.systems.benchmarks import PAPER_CANDIDATES, Realization, get_system, system_names
 
 # Every test uses tiny records: the engine, not the statistics, is under test here.
 REGISTERED = set(narmax.method_names())
@@ -80,6 +81,54 @@ def test_methods(monkeypatch: pytest.MonkeyPatch) -> None:
 
 
 # -- classification and configuration ---------------------------------------------------------------------------
+
+
+@pytest.mark.skipif(not set(DEFAULT_METHODS) <= REGISTERED, reason="paper methods not registered yet")
+def test_defaults_reproduce_the_paper_protocol() -> None:
+    cfg = MonteCarloConfig()
+    assert cfg.system == "aeroelastic"
+    assert cfg.snr_db == (20.0, 15.0, 10.0, 5.0)
+    assert cfg.n == tuple(range(10_000, 80_001, 10_000))
+    assert (cfg.runs, cfg.alpha, cfg.n_bootstrap) == (100, 0.05, 100)
+    assert cfg.methods == ("bootstrap", "ttest", "stepwise")
+    assert len(cfg.candidate_set) == 27 and cfg.candidates == PAPER_CANDIDATES
+    assert len(cfg.true_terms) == 16 and not cfg.missing_true_terms
+    assert cfg.n_tasks == 3200
+    assert cfg.levels == "paper"  # every term tested at the 95 % level, as in Sec. VI
+    assert cfg.method_options == {m: {"correction": "none"} for m in DEFAULT_METHODS}
+    assert MonteCarloConfig(levels="library").method_options == {}
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"n": []}, "n grid is empty"),
+        ({"snr_db": []}, "snr_db grid is empty"),
+        ({"n": [150, 150]}, "repeats"),
+        ({"snr_db": [5, 5.0]}, "repeats"),
+        ({"n": [150, -3]}, "integer >= 1"),
+        ({"n": [150.5]}, "integer >= 1"),
+        ({"n": "150"}, "sequence"),
+        ({"snr_db": [float("nan")]}, "finite"),
+        ({"snr_db": ["loud"]}, "finite"),
+        ({"runs": 0}, "runs must be an integer >= 1"),
+        ({"runs": 2.5}, "runs"),
+        ({"methods": []}, "methods grid is empty"),
+        ({"methods": ["no-such-method"]}, "unknown structure-detection method"),
+        ({"methods": ["none", "none"]}, "repeats"),
+        ({"alpha": 1.5}, "alpha"),
+        ({"n_bootstrap": 0}, "n_bootstrap"),
+        ({"seed": -1}, "seed"),
+        ({"system": "nope"}, "unknown system"),
+        ({"n": [15]}, "too short"),
+        ({"method_options": {"bootstrap": {}}}, "does not run"),
+        ({"candidates": "poly:nu=2"}, "nz"),
+        ({"levels": "strict"}, "levels"),
+    ],
+)
+def test_bad_config(kwargs: dict[str, Any], match: str) -> None:
+    with pytest.raises(NarmaxError, match=match):
+        small_config(**kwargs)
 
 
 def test_config_dict_and_tasks() -> None:
