@@ -14,13 +14,13 @@ PUBLIC = [(name, getattr(narmax, name)) for name in narmax.__all__] + [
 ]
 
 
-def _documented_params(doc: str) -> set[str]:
+def _documented_params(doc: str, sections: tuple[str, ...] = ("Parameters", "Other Parameters")) -> set[str]:
     lines = doc.splitlines()
     names: set[str] = set()
     inside = False
     for i, line in enumerate(lines):
         stripped = line.strip()
-        if stripped in ("Parameters", "Other Parameters") and i + 1 < len(lines) and set(lines[i + 1].strip()) == {"-"}:
+        if stripped in sections and i + 1 < len(lines) and set(lines[i + 1].strip()) == {"-"}:
             inside = True
             continue
         if inside and stripped and set(stripped) == {"-"}:
@@ -51,8 +51,11 @@ def test_public_api_has_numpydoc(name, obj):
     except (TypeError, ValueError):
         return
     params = [p for p in params if not p.startswith("_")]
-    if not params or inspect.isclass(obj) and hasattr(obj, "__dataclass_fields__"):
+    if not params:
         return
-    documented = _documented_params(doc)
+    # a dataclass documents its fields as parameters or as attributes
+    sections = ("Parameters", "Other Parameters", "Attributes") if hasattr(obj, "__dataclass_fields__") else (
+        "Parameters", "Other Parameters")
+    documented = _documented_params(doc, sections)
     missing = [p for p in params if p not in documented and p not in ("args", "kwargs", "options")]
     assert not missing, f"{name}: parameters {missing} are not documented"

@@ -36,7 +36,15 @@ __all__ = [
 
 @dataclass(frozen=True)
 class CandidateSet:
-    """An ordered list of distinct candidate terms and the spec that produced it."""
+    """An ordered list of distinct candidate terms and the spec that produced it.
+
+    Attributes
+    ----------
+    terms : tuple of Term
+        The candidates, in column order of the regressor matrix.
+    spec : str
+        The candidate-set specification (contract §2) they were generated from.
+    """
 
     terms: tuple[Term, ...]
     spec: str
