@@ -1,4 +1,4 @@
-"""Tests of narmax.io: reading tables, building records, atomic writing."""
+"""Tests of narmax.io: reading tables, building records, atomic writing, the package's lazy readers."""
 
 from __future__ import annotations
 
@@ -6,6 +6,9 @@ import json
 import math
 import os
 import stat
+import subprocess
+import sys
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -346,3 +349,42 @@ def test_csv_roundtrip_property(tmp_path_factory: pytest.TempPathFactory, rows: 
     df = pd.DataFrame(rows, columns=["a", "b"])
     write_table(df, path)
     np.testing.assert_array_equal(read_table(path).to_numpy(dtype=float), df.to_numpy())
+
+
+# -- the package: writers without pandas, readers on first access -------------------------------------------------
+
+# The package root re-exports the model (which imports pandas); a bare module object stands in for it, so that
+# the child process measures what the io writers, the result store and the runner import themselves.
+_BARE_ROOT = """
+import importlib.util, sys, types
+root = types.ModuleType("narmax")
+root.__path__ = list(importlib.util.find_spec("narmax").submodule_search_locations)
+sys.modules["narmax"] = root
+"""
+
+
+def _run_child(code: str) -> None:
+    done = subprocess.run([sys.executable, "-c", _BARE_ROOT + textwrap.dedent(code)], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+
+
+def test_writers_store_and_runner_do_not_import_pandas() -> None:
+    _run_child("""
+        import narmax.io, narmax.io.atomic, narmax.io.jsonable, narmax.studies.store, narmax.studies.runner
+        from narmax.io import atomic_write_json, to_jsonable
+        assert "pandas" not in sys.modules, "the writers, the store or the runner import pandas"
+        from narmax.io import load_record  # a reader: loaded on first access, with pandas
+        assert "pandas" in sys.modules and load_record.__module__ == "narmax.io.records"
+    """)
+
+
+def test_every_name_of_narmax_io_resolves() -> None:
+    import narmax.io as nio
+
+    for name in nio.__all__:
+        assert getattr(nio, name) is not None, name
+        assert name in dir(nio)
+    assert nio.read_table is read_table and nio.TEXT_SUFFIXES == (".csv", ".txt", ".tsv", ".dat")
+    with pytest.raises(AttributeError, match="no attribute 'nonexistent'"):
+        _ = nio.nonexistent
