@@ -7,7 +7,6 @@ import io
 import json
 import math
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +24,8 @@ from narmax.studies import montecarlo as mc
 from narmax.studies.montecarlo import (
     DEFAULT_METHODS,
     MonteCarloConfig,
+    driver,
+    fingerprint,
     format_table,
     frequencies_csv,
     plot_rates,
@@ -37,8 +38,7 @@ from narmax.studies.store import ResultStore
 from narmax.systems.benchmarks import PAPER_CANDIDATES, Realization, get_system, system_names
 
 # Every test uses tiny records: the engine, not the statistics, is under test here.
-REGISTERED = set(narmax.method_names())
-FAST_METHODS = ["none"] + [m for m in ("ttest",) if m in REGISTERED]
+FAST_METHODS = ["none", "ttest"]
 
 
 def small_config(**kw: Any) -> MonteCarloConfig:
@@ -83,8 +83,8 @@ def test_methods(monkeypatch: pytest.MonkeyPatch) -> None:
 # -- classification and configuration ---------------------------------------------------------------------------
 
 
-@pytest.mark.skipif(not set(DEFAULT_METHODS) <= REGISTERED, reason="paper methods not registered yet")
 def test_defaults_reproduce_the_paper_protocol() -> None:
+    assert set(DEFAULT_METHODS) <= set(narmax.method_names())  # the paper's methods are built in
     cfg = MonteCarloConfig()
     assert cfg.system == "aeroelastic"
     assert cfg.snr_db == (20.0, 15.0, 10.0, 5.0)
@@ -150,10 +150,9 @@ def test_config_dict_and_tasks() -> None:
     assert arg["seed"] == TaskSeed(11, (1, 0, 2))
     np.testing.assert_array_equal(arg["seed"].seed_sequence().generate_state(4), ref.generate_state(4))
     assert cfg.missing_true_terms == []
-    if "ttest" in cfg.methods:
-        assert cfg.method_options["ttest"] == {"correction": "none"}
-        own = small_config(levels="library", method_options={"ttest": {"removal": "all"}}).method_options
-        assert own == {"ttest": {"removal": "all"}}
+    assert cfg.method_options == {"ttest": {"correction": "none"}}  # "none" takes no level option
+    own = small_config(levels="library", method_options={"ttest": {"removal": "all"}}).method_options
+    assert own == {"ttest": {"removal": "all"}}
     assert small_config(candidates="poly:nu=1,nz=1,ne=0,degree=1,umin=1").missing_true_terms
 
 
@@ -215,26 +214,6 @@ def test_rates_frequencies_and_coefficient_accuracy(test_methods: None) -> None:
     json.dumps(reproducible_part(s), allow_nan=True)
 
 
-@pytest.fixture(scope="module")
-def dask_cluster() -> Iterator[Any]:
-    distributed = pytest.importorskip("distributed")
-    import logging
-
-    cluster = distributed.LocalCluster(
-        n_workers=2,
-        threads_per_worker=1,
-        processes=True,
-        host="127.0.0.1",
-        dashboard_address=None,
-        scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-        silence_logs=logging.ERROR,
-    )
-    try:
-        yield cluster
-    finally:
-        cluster.close()
-
-
 def test_serial_joblib_and_dask_cluster_give_identical_results(tmp_path: Path, dask_cluster: Any) -> None:
     cfg = small_config()
     serial = run_montecarlo(cfg, store_path=str(tmp_path / "serial.db"), progress=False)
@@ -281,10 +260,10 @@ def test_interrupt_keeps_finished_realizations(tmp_path: Path, monkeypatch: pyte
         return real_task(arg)
 
     path = tmp_path / "s.db"
-    monkeypatch.setattr(mc, "realization_task", interrupted)
+    monkeypatch.setattr(driver, "realization_task", interrupted)  # what run_montecarlo submits
     with pytest.raises(KeyboardInterrupt):
         run_montecarlo(cfg, store_path=str(path), progress=False)
-    monkeypatch.setattr(mc, "realization_task", real_task)
+    monkeypatch.setattr(driver, "realization_task", real_task)
     with ResultStore(path) as store:
         store.check()
         assert len(store) == 3
@@ -313,7 +292,7 @@ def test_code_changes_are_detected(tmp_path: Path, monkeypatch: pytest.MonkeyPat
     (key, arg), *_ = small_config().tasks()
     with pytest.raises(NarmaxError, match="different narmax code"):
         mc.realization_task(dict(arg, code="0" * 64))  # a worker with other code refuses to compute
-    monkeypatch.setattr(mc, "code_fingerprint", lambda: "f" * 64)  # as if the selection code had changed
+    monkeypatch.setattr(fingerprint, "_CODE_FINGERPRINT", "f" * 64)  # as if the selection code had changed
     with pytest.raises(StoreError, match="code.fingerprint"):
         run_montecarlo(small_config(), store_path=path, progress=False)
     # summarising only is still possible (read-only), with a note
@@ -322,6 +301,87 @@ def test_code_changes_are_detected(tmp_path: Path, monkeypatch: pytest.MonkeyPat
     assert s["config"]["code"]["fingerprint"] != "f" * 64  # reports the code that computed the results
     with pytest.raises(StoreError, match="differs in: seed"):
         run_montecarlo(small_config(seed=99), store_path=path, progress=False, max_tasks=0)
+
+
+def _package_copy(tmp_path: Path) -> Path:
+    import shutil
+
+    root = Path(fingerprint.__file__).resolve().parents[2]
+    return Path(shutil.copytree(root, tmp_path / "narmax", ignore=shutil.ignore_patterns("__pycache__")))
+
+
+def test_fingerprint_is_derived_from_the_task_imports(tmp_path: Path) -> None:
+    root = _package_copy(tmp_path)
+    files = set(fingerprint.fingerprinted_files(root))
+    assert fingerprint.compute_fingerprint(root) == mc.code_fingerprint()  # independent of where the code lives
+    # what a realization runs is covered (whole packages for the core parts) ...
+    for part in ("selection/", "systems/", "estimation", "regressors.py", "recursion.py", "terms.py",
+                 "candidates.py", "data.py", "parallel.py", "errors.py", "studies/classify.py", "studies/runner.py",
+                 "studies/montecarlo/config.py", "studies/montecarlo/task.py", "studies/montecarlo/fingerprint.py"):
+        assert any(f.startswith(part) for f in files), part
+    assert {str(p.relative_to(root)) for p in (root / "selection").rglob("*.py")} <= files
+    # ... but not the package root, the study's driver, summary and reports, the CLI or the plots
+    for name in ("__init__.py", "studies/montecarlo/driver.py", "studies/montecarlo/summary.py",
+                 "studies/montecarlo/report.py", "studies/montecarlo/__init__.py", "plots.py"):
+        assert name not in files, name
+    assert not any(f.startswith(("cli", "studies/scale_search")) or f.endswith("_cli.py") for f in files)
+    before = fingerprint.compute_fingerprint(root)
+
+    (root / "studies" / "montecarlo" / "report.py").write_text("# a new report\n", encoding="utf-8")
+    assert fingerprint.compute_fingerprint(root) == before  # reports do not change results
+    (root / "selection" / "_not_imported_yet.py").write_text("X = 1\n", encoding="utf-8")
+    assert "selection/_not_imported_yet.py" in fingerprint.fingerprinted_files(root)  # a new file in a part
+    after_new_file = fingerprint.compute_fingerprint(root)
+    assert after_new_file != before
+    # a module turned into a package, and a new top-level module it imports lazily, stay covered
+    (root / "terms").mkdir()
+    (root / "terms.py").rename(root / "terms" / "__init__.py")
+    package = root / "terms" / "__init__.py"
+    package.write_text(package.read_text(encoding="utf-8") + "\n\ndef _later():\n    from ..kernels import k\n",
+                       encoding="utf-8")
+    (root / "kernels.py").write_text("k = 2\n", encoding="utf-8")
+    files = fingerprint.fingerprinted_files(root)
+    assert {"terms/__init__.py", "kernels.py"} <= set(files) and "terms.py" not in files
+    assert fingerprint.compute_fingerprint(root) != after_new_file
+
+
+def test_fingerprint_covers_every_module_a_realization_loads() -> None:
+    """Run one realization of every method in a fresh process: each narmax module it loads is fingerprinted.
+
+    The package root (which re-exports the model and the estimator) is replaced by a bare module, so only what
+    the study package and the realization load themselves is measured.
+    """
+    import subprocess
+    import sys
+    import textwrap
+
+    code = textwrap.dedent("""
+        import importlib.util, json, pathlib, sys, types
+        spec = importlib.util.find_spec("narmax")
+        root = types.ModuleType("narmax")
+        root.__path__ = list(spec.submodule_search_locations)
+        root.__version__ = "0"
+        sys.modules["narmax"] = root
+        from narmax.selection import method_names
+        from narmax.studies.montecarlo import MonteCarloConfig, fingerprinted_files, realization_task
+        config = MonteCarloConfig(system="billings", snr_db=[None], n=[200], runs=1, methods=method_names(),
+                                  n_bootstrap=40)
+        realization_task(config.tasks()[0][1])
+        base = pathlib.Path(root.__path__[0]).resolve()
+        loaded = sorted(pathlib.Path(m.__file__).resolve().relative_to(base).as_posix()
+                        for name, m in list(sys.modules.items())
+                        if name.startswith("narmax.") and getattr(m, "__file__", None))
+        print(json.dumps({"loaded": loaded, "covered": fingerprinted_files()}))
+    """)
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    out = json.loads(done.stdout.strip().splitlines()[-1])
+    # loaded, but they only drive and report a study: changing them never changes a stored realization
+    drivers = {"studies/__init__.py", "studies/montecarlo/__init__.py", "studies/montecarlo/driver.py",
+               "studies/montecarlo/summary.py", "studies/montecarlo/report.py"}
+    missing = set(out["loaded"]) - drivers - set(out["covered"])
+    assert not missing, f"a realization loads modules the fingerprint does not cover: {sorted(missing)}"
+    assert "selection/bootstrap.py" in out["loaded"]  # the methods really ran
 
 
 def test_store_extends_to_more_runs_and_summarises_fewer(tmp_path: Path) -> None:

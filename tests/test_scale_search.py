@@ -224,8 +224,6 @@ def test_bad_parameters(scenario, kwargs, match):
 
 
 def test_bootstrap_detection_on_the_flight_test_scenario(scenario):
-    if "bootstrap" not in narmax.method_names():
-        pytest.skip("bootstrap structure detection is not available")
     res = ss.scale_search(scenario.identification, scenario.validation, method="bootstrap", n_bootstrap=40,
                           max_iter=5, progress=False, su="0.3", sz="1.0", se="1.0")
     best = res.best
