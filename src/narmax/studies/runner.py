@@ -41,6 +41,7 @@ from tqdm.auto import tqdm
 
 from ..errors import NarmaxError, ParameterError
 from ..io import to_jsonable
+from ._checks import check_int
 from .store import ResultStore
 
 __all__ = [
@@ -109,7 +110,7 @@ class TaskSeed:
         list of TaskSeed
             Children with spawn keys ``spawn_key + (j,)``, as ``SeedSequence.spawn`` would give.
         """
-        return [TaskSeed(self.entropy, (*self.spawn_key, j)) for j in range(_check_count(n, "n"))]
+        return [TaskSeed(self.entropy, (*self.spawn_key, j)) for j in range(check_int(n, "n"))]
 
     def to_dict(self) -> dict[str, Any]:
         """JSON form ``{"entropy": ..., "spawn_key": [...]}``.
@@ -135,19 +136,7 @@ class TaskSeed:
         TaskSeed
             The seed.
         """
-        return cls(_check_seed(d["entropy"]), tuple(int(k) for k in d["spawn_key"]))
-
-
-def _check_seed(seed: Any) -> int:
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ParameterError(f"seed must be a non-negative integer, got {seed!r}")
-    return int(seed)
-
-
-def _check_count(n: Any, what: str) -> int:
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
-        raise ParameterError(f"{what} must be a non-negative integer, got {n!r}")
-    return int(n)
+        return cls(check_int(d["entropy"], "seed"), tuple(int(k) for k in d["spawn_key"]))
 
 
 def spawn_seeds(seed: int, n: int) -> list[TaskSeed]:
@@ -165,8 +154,8 @@ def spawn_seeds(seed: int, n: int) -> list[TaskSeed]:
     list of TaskSeed
         Element ``i`` is ``TaskSeed(seed, (i,))``; its stream does not depend on ``n``.
     """
-    s = _check_seed(seed)
-    return [TaskSeed(s, (i,)) for i in range(_check_count(n, "n"))]
+    s = check_int(seed, "seed")
+    return [TaskSeed(s, (i,)) for i in range(check_int(n, "n"))]
 
 
 def child_seed_sequences(seed: int, keys: Sequence[str]) -> dict[str, TaskSeed]:
@@ -210,7 +199,7 @@ def numbered_keys(prefix: str, n: int) -> list[str]:
     list of str
         ``[f"{prefix}{i:0{w}d}" for i in range(n)]`` with ``w = max(4, digits of n - 1)``.
     """
-    n = _check_count(n, "n")
+    n = check_int(n, "n")
     width = max(4, len(str(max(n - 1, 0))))
     return [f"{prefix}{i:0{width}d}" for i in range(n)]
 
