@@ -464,10 +464,11 @@ def test_polynomial_systems_follow_their_equations(name: str) -> None:
 def test_public_api_is_documented() -> None:
     import inspect
 
-    from narmax.studies import montecarlo_cli
+    from narmax.cli import montecarlo as montecarlo_cli
+    from narmax.cli import parsing
     from narmax.systems import benchmarks
 
-    for module in (mc, montecarlo_cli, benchmarks):
+    for module in (mc, montecarlo_cli, parsing, benchmarks):
         for name in module.__all__:
             obj = getattr(module, name)
             if not (inspect.isfunction(obj) or inspect.isclass(obj)):

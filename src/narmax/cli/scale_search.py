@@ -1,7 +1,6 @@
 """``narmax scale-search``: the paper's scaled-tanh search with cross-validation (Sec. VII) on data files.
 
-Registered on the ``narmax`` group in :mod:`narmax.cli`; the work is done by
-:func:`narmax.studies.scale_search.scale_search`.
+The work is done by :func:`narmax.studies.scale_search.scale_search`.
 """
 
 from __future__ import annotations
@@ -13,28 +12,15 @@ from typing import Any
 
 import click
 
-from ..errors import NarmaxError
+from .data_options import DataOptions, data_options
+from .methods import METHODS_HELP, list_methods_option
+from .output import echo_warnings, write_json
+from .parsing import parse_scale_grid
 
 __all__ = ["scale_search"]
 
 #: Length of the Fig. 5 slice when the sampling rate is unknown (≈ 10 s at the paper's 200 Hz).
 DEFAULT_SLICE_SAMPLES = 2000
-
-
-def _names(text: str | None, what: str) -> list[str]:
-    names = [t.strip() for t in text.split(",")] if text else []
-    if not names or any(not n for n in names):
-        raise click.ClickException(f"{what} names no column (expected NAME[,NAME...])")
-    return names
-
-
-def _scales_or_fail(text: str, option: str) -> tuple[float, ...]:
-    from .scale_search import parse_scales
-
-    try:
-        return parse_scales(text)
-    except NarmaxError as exc:
-        raise click.ClickException(f"{option}: {exc}") from None
 
 
 def _fmt(v: Any, digits: int = 2) -> str:
@@ -83,15 +69,7 @@ def _write_plots(
 
 @click.command("scale-search", context_settings={"help_option_names": ["-h", "--help"]})
 @click.argument("ident", metavar="ID", type=click.Path(dir_okay=False))
-@click.option("--validation", "validation", type=click.Path(dir_okay=False), metavar="VAL",
-              help="Cross-validation data file (same columns as ID).")
-@click.option("--split", type=click.IntRange(min=1), metavar="N",
-              help="Without --validation: identify on the first N samples of ID (after decimation), validate on "
-                   "the rest.")
-@click.option("--input", "inputs", required=True, metavar="COL[,COL...]", help="Input column(s), in order u1, u2, ...")
-@click.option("--output", "output", required=True, metavar="COL", help="Output column.")
-@click.option("--columns", metavar="NAME[,NAME...]",
-              help="Names for all columns of the files (for files without a header line).")
+@data_options(validation_required=True)
 @click.option("--fs", type=float, metavar="HZ", help="Sampling rate of the files in Hz (before decimation).")
 @click.option("--nu", type=click.IntRange(min=0), default=4, show_default=True, help="Largest input lag.")
 @click.option("--nz", type=click.IntRange(min=0), default=4, show_default=True, help="Largest output lag.")
@@ -103,8 +81,8 @@ def _write_plots(
 @click.option("--su", metavar="SCALES", help="Input scales (overrides --scales).")
 @click.option("--sz", metavar="SCALES", help="Output scales (overrides --scales).")
 @click.option("--se", metavar="SCALES", help="Error scales (overrides --scales).")
-@click.option("--method", default="bootstrap", show_default=True,
-              help="Structure-detection method: bootstrap, ttest, stepwise, frols, frols+bootstrap or none.")
+@click.option("--method", default="bootstrap", show_default=True, help=f"Structure-detection method: {METHODS_HELP}.")
+@list_methods_option
 @click.option("--alpha", type=float, default=0.05, show_default=True, help="Significance level.")
 @click.option("--n-bootstrap", type=click.IntRange(min=1), default=100, show_default=True,
               help="Bootstrap replicates B.")
@@ -131,17 +109,10 @@ def _write_plots(
 @click.option("--slice", "slice_len", type=float, metavar="LEN",
               help="Length of the Fig. 5 slice: seconds with a known sampling rate, else samples "
                    f"[default: 10 s or {DEFAULT_SLICE_SAMPLES} samples].")
-@click.option("--decimate", type=click.IntRange(min=1), default=1, show_default=True,
-              help="Anti-aliased decimation factor.")
-@click.option("--remove-mean/--keep-mean", default=False, show_default=True, help="Remove column means first.")
 @click.option("--progress/--no-progress", default=True, show_default=True, help="Progress bar (on a terminal).")
 def scale_search(
     ident: str,
-    validation: str | None,
-    split: int | None,
-    inputs: str,
-    output: str,
-    columns: str | None,
+    data: DataOptions,
     fs: float | None,
     nu: int,
     nz: int,
@@ -166,45 +137,26 @@ def scale_search(
     model_out: str | None,
     plots_dir: str | None,
     slice_len: float | None,
-    decimate: int,
-    remove_mean: bool,
     progress: bool,
 ) -> None:
-    """Scaled-tanh structure detection with cross-validation over a grid of scale factors (paper Sec. VII).
+    """Scaled-tanh structure detection with cross-validation over a grid of scale factors.
 
-    For every combination of the tanh scales of input, output and error (default 10 x 10 x 10 = 1,000),
-    detect the structure of the additive candidate set on ID and measure the cross-validated percent fit on
-    VAL (or on the part of ID after --split).  The model with the highest validation VAF (--select) wins.
-    ID and VAL are CSV, MAT or Parquet files.
+    Section VII of the paper.  For every combination of the tanh scales of input, output and error (default
+    10 x 10 x 10 = 1,000), detect the structure of the additive candidate set on ID and measure the
+    cross-validated percent fit on VAL (or on the part of ID after --split).  The model with the highest
+    validation VAF (--select) wins.  ID and VAL are CSV, MAT or Parquet files.
     """
-    from ..io import load_record, split_record
-    from .scale_search import scale_search as run_search
+    from ..studies.scale_search import scale_search as run_search
 
     t0 = time.perf_counter()
-    if validation and split is not None:
-        raise click.ClickException("give either --validation or --split, not both")
-    if not validation and split is None:
-        raise click.ClickException("give --validation VAL or --split N (cross-validation data is required)")
+    data.check()
     if jobs == 0 or jobs < -1:
         raise click.ClickException(f"--jobs must be a positive integer or -1 (all CPUs), got {jobs}")
     if slice_len is not None and not (math.isfinite(slice_len) and slice_len > 0):
         raise click.ClickException(f"--slice must be a positive number, got {slice_len:g}")
-    cols = _names(inputs, "--input")
-    names = _names(columns, "--columns") if columns is not None else None
     own = {"su": su, "sz": sz, "se": se}
-    axes = {k: _scales_or_fail(v or scales, f"--{k}" if v else "--scales") for k, v in own.items()}
-
-    kw: dict[str, Any] = {"decimate": decimate, "remove_mean": remove_mean, "columns": names, "fs": fs}
-    record = load_record(ident, cols, output, **kw)
-    offset = 0
-    if split is not None:
-        if split >= record.n_samples:
-            raise click.ClickException(f"--split {split} leaves no validation samples ({ident} has "
-                                       f"{record.n_samples} samples after decimation)")
-        record, val = split_record(record, split)
-        offset = split
-    else:
-        val = load_record(validation, cols, output, **kw)
+    axes = {k: parse_scale_grid(v or scales, f"--{k}" if v else "--scales") for k, v in own.items()}
+    record, val, offset = data.load(ident, fs=fs)
 
     n_models = len(axes["su"]) * (len(axes["sz"]) if nz else 1) * (len(axes["se"]) if ne else 1)
     n_cand = 1 + 2 * (record.n_inputs * (nu - umin + 1) + nz + ne) if umin <= nu else 0
@@ -228,8 +180,7 @@ def scale_search(
     click.echo(model.summary())
     click.echo("identification: " + _fit_line(best["fit"]))
     click.echo("validation:     " + _fit_line(best["validation_fit"]))
-    for w in best.get("warnings", []):
-        click.echo(f"warning: {w}", err=True)
+    echo_warnings(best.get("warnings", []))
     header = ["rank", "su", "sz", "se", "terms", "val free-run VAF", "val one-step VAF"]
     click.echo(" ".join(f"{h:>{w}}" for h, w in zip(header, (4, 5, 5, 5, 5, 17, 17), strict=True)))
     for entry in result.ranking(min(5, top)):
@@ -241,10 +192,7 @@ def scale_search(
     params = click.get_current_context().params
     payload["search"]["options"] = {k: v for k, v in params.items() if v is not None}
     payload["search"]["total_elapsed_s"] = time.perf_counter() - t0
-    if json_path:
-        from ..io import atomic_write_json
-
-        atomic_write_json(json_path, payload)
+    write_json(json_path, payload)
     if model_out:
         model.save(model_out)
     if plots_dir:

@@ -2,166 +2,26 @@
 
 The defaults reproduce the paper: the aeroelastic system, SNR 20, 15, 10, 5 dB, N = 10,000 … 80,000 in steps
 of 10,000, 100 realizations per cell, bootstrap, t-test and stepwise regression at the 95 % level, B = 100,
-the 27-term additive tanh candidate set.  See :mod:`narmax.studies.montecarlo` for the design.
+the 27-term additive tanh candidate set.  The study is :mod:`narmax.studies.montecarlo`.
 """
 
 from __future__ import annotations
 
 import os
-import sys
 from pathlib import Path
 
 import click
 
 from ..errors import NarmaxError
-from .montecarlo import DEFAULT_METHODS, MonteCarloConfig
+from .methods import METHODS_HELP, list_methods_option
+from .output import write_json
+from .parsing import parse_int_grid, parse_list, parse_method_options, parse_snr_grid
 
-__all__ = ["montecarlo", "parse_int_grid", "parse_snr_grid", "parse_list", "parse_method_options"]
+__all__ = ["montecarlo"]
 
-
-def parse_list(text: str, option: str) -> list[str]:
-    """Comma-separated items of an option value.
-
-    Parameters
-    ----------
-    text : str
-        The option value.
-    option : str
-        Option name for error messages.
-
-    Returns
-    -------
-    list of str
-        Stripped items.
-
-    Raises
-    ------
-    click.ClickException
-        If the list is empty or has an empty item.
-    """
-    items = [t.strip() for t in text.split(",")]
-    if not text.strip() or not items:
-        raise click.ClickException(f"{option} is empty")
-    if any(not t for t in items):
-        raise click.ClickException(f"{option} {text!r} has an empty item")
-    return items
-
-
-def parse_int_grid(text: str, option: str = "--n") -> list[int]:
-    """A grid of positive integers: ``10000,20000`` or ranges ``START:STOP:STEP`` (STOP included).
-
-    Parameters
-    ----------
-    text : str
-        The option value, e.g. ``"10000:80000:10000"`` or ``"500,1000,2000"``.
-    option : str, default "--n"
-        Option name for error messages.
-
-    Returns
-    -------
-    list of int
-        The values in the order given.
-
-    Raises
-    ------
-    click.ClickException
-        On an empty or malformed grid.
-    """
-    out: list[int] = []
-    for item in parse_list(text, option):
-        parts = item.split(":")
-        try:
-            nums = [int(p) for p in parts]
-        except ValueError:
-            raise click.ClickException(f"{option}: {item!r} is not an integer or START:STOP:STEP range") from None
-        if len(nums) == 1:
-            out.append(nums[0])
-        elif len(nums) == 3 and nums[2] > 0 and nums[1] >= nums[0]:
-            out.extend(range(nums[0], nums[1] + 1, nums[2]))
-        else:
-            raise click.ClickException(
-                f"{option}: {item!r} is not a START:STOP:STEP range with STEP > 0 and STOP >= START"
-            )
-    bad = [v for v in out if v < 1]
-    if bad:
-        raise click.ClickException(f"{option}: data lengths must be positive, got {bad[0]}")
-    return out
-
-
-def parse_snr_grid(text: str, option: str = "--snr-db") -> list[float | None]:
-    """A grid of SNR values in dB; ``none`` stands for the system's stated noise level.
-
-    Parameters
-    ----------
-    text : str
-        The option value, e.g. ``"20,15,10,5"``.
-    option : str, default "--snr-db"
-        Option name for error messages.
-
-    Returns
-    -------
-    list of float or None
-        The values in the order given.
-
-    Raises
-    ------
-    click.ClickException
-        On an empty or malformed grid.
-    """
-    out: list[float | None] = []
-    for item in parse_list(text, option):
-        if item.lower() in ("none", "stated"):
-            out.append(None)
-            continue
-        try:
-            value = float(item)
-        except ValueError:
-            raise click.ClickException(f"{option}: {item!r} is not a number of dB (or 'none')") from None
-        if value != value or value in (float("inf"), float("-inf")):
-            raise click.ClickException(f"{option}: {item!r} is not a finite number of dB")
-        out.append(value)
-    return out
-
-
-def parse_method_options(items: tuple[str, ...], methods: list[str]) -> dict[str, dict[str, object]]:
-    """``METHOD:KEY=VALUE`` items of ``--method-option`` as ``{method: {key: value}}``.
-
-    Parameters
-    ----------
-    items : tuple of str
-        The option values; VALUE is read as JSON when it parses (numbers, true/false, null), else as text.
-        ``all:KEY=VALUE`` applies to every method of the study.
-    methods : list of str
-        The study's methods.
-
-    Returns
-    -------
-    dict
-        Options per method.
-
-    Raises
-    ------
-    click.ClickException
-        On a malformed item or a method the study does not run.
-    """
-    import json
-
-    out: dict[str, dict[str, object]] = {}
-    for item in items:
-        method, sep, rest = item.partition(":")
-        key, eq, text = rest.partition("=")
-        if not sep or not eq or not method.strip() or not key.strip():
-            raise click.ClickException(f"--method-option {item!r} is not METHOD:KEY=VALUE")
-        try:
-            value: object = json.loads(text)
-        except ValueError:
-            value = text
-        targets = methods if method.strip() == "all" else [method.strip()]
-        for m in targets:
-            if m not in methods:
-                raise click.ClickException(f"--method-option {item!r}: the study does not run method {m!r}")
-            out.setdefault(m, {})[key.strip()] = value
-    return out
+#: The default of --methods, :data:`narmax.studies.montecarlo.DEFAULT_METHODS` (written out so that
+#: ``narmax montecarlo --help`` does not import the study; a test keeps the two equal).
+DEFAULT_METHODS_TEXT = "bootstrap,ttest,stepwise"
 
 
 def _check_output(path: str | None, option: str) -> None:
@@ -199,8 +59,10 @@ def _check_figure_format(path: str) -> None:
               help="Data lengths, comma separated or START:STOP:STEP.  "
                    "[default: the system's; aeroelastic 10000:80000:10000]")
 @click.option("--runs", type=int, default=100, show_default=True, help="Realizations per (SNR, N) cell.")
-@click.option("--methods", "methods_text", default=",".join(DEFAULT_METHODS), show_default=True,
-              help="Structure-detection methods, comma separated (bootstrap, ttest, stepwise, frols, none, ...).")
+@click.option("--methods", "methods_text", default=None,
+              help=f"Structure-detection methods, comma separated: {METHODS_HELP}.  "
+                   f"[default: {DEFAULT_METHODS_TEXT}]")
+@list_methods_option
 @click.option("--method-option", "method_option", multiple=True, metavar="METHOD:KEY=VALUE",
               help="Option of one method (repeatable; METHOD 'all' = every method), e.g. ttest:correction=none.")
 @click.option("--levels", type=click.Choice(["paper", "library"]), default="paper", show_default=True,
@@ -229,13 +91,21 @@ def _check_figure_format(path: str) -> None:
 def montecarlo(system, snr_text, n_text, runs, methods_text, method_option, levels, alpha, n_bootstrap, spec, seed,
                jobs, scheduler, connect_timeout, store_path, max_tasks, json_path, csv_path, terms_csv_path,
                plot_path, progress) -> None:
-    """The paper's Monte-Carlo protocol (Sec. VI, Fig. 3): exact/over/under rates per method, SNR and N.
+    """The paper's Monte-Carlo protocol: exact/over/under rates per method, SNR and N.
 
-    Every realization is simulated once and given to every method.  With --out, each finished realization is
-    stored at once; rerunning the same command resumes, and a store of another configuration is refused.
+    Section VI and Fig. 3 of the paper.  Every realization is simulated once and given to every method.  With
+    --out, each finished realization is stored at once; rerunning the same command resumes, and a store of
+    another configuration is refused.
     """
-    from ..io import atomic_write_json, atomic_write_text
-    from .montecarlo import format_table, frequencies_csv, plot_rates, rates_csv, run_montecarlo
+    from ..io import atomic_write_text
+    from ..studies.montecarlo import (
+        MonteCarloConfig,
+        format_table,
+        frequencies_csv,
+        plot_rates,
+        rates_csv,
+        run_montecarlo,
+    )
 
     for path, option in ((json_path, "--json"), (csv_path, "--csv"), (terms_csv_path, "--terms-csv"),
                          (plot_path, "--plot")):
@@ -244,7 +114,7 @@ def montecarlo(system, snr_text, n_text, runs, methods_text, method_option, leve
         _check_figure_format(plot_path)
     snr = parse_snr_grid(snr_text) if snr_text is not None else None
     ns = parse_int_grid(n_text) if n_text is not None else None
-    methods = parse_list(methods_text, "--methods")
+    methods = parse_list(DEFAULT_METHODS_TEXT if methods_text is None else methods_text, "--methods")
     if runs < 1:
         raise click.ClickException(f"--runs must be at least 1, got {runs}")
     options = parse_method_options(method_option, methods)
@@ -269,8 +139,7 @@ def montecarlo(system, snr_text, n_text, runs, methods_text, method_option, leve
         err=True,
     )
     try:
-        if json_path:
-            atomic_write_json(json_path, summary)
+        write_json(json_path, summary)
         if csv_path:
             atomic_write_text(csv_path, rates_csv(summary))
         if terms_csv_path:
@@ -281,7 +150,3 @@ def montecarlo(system, snr_text, n_text, runs, methods_text, method_option, leve
         raise
     except (OSError, ValueError) as exc:  # e.g. an unknown figure format
         raise click.ClickException(f"cannot write the outputs: {exc}") from None
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(montecarlo())

@@ -1,0 +1,127 @@
+"""The ``narmax`` command line (contract §3).
+
+Every command exits 0 on success and, on bad input, prints one line ``error: …`` to stderr and
+exits 2 — never a traceback.  Output files are written atomically, so a failed command leaves none
+behind.  :func:`main` is the one place that turns errors into those messages and exit codes.
+
+Each command lives in its own module (``narmax.cli.fit`` for ``narmax fit``, …) and is imported
+only when it is invoked; ``narmax --help`` lists the commands from the table below without
+importing them, so it starts without SciPy, pandas, matplotlib or numba.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+import click
+
+from .. import __version__
+from ..errors import NarmaxError
+
+__all__ = ["main", "cli", "COMMANDS", "LazyGroup"]
+
+#: Command name -> (module, attribute, one-line help shown by ``narmax --help``).  The one-line help
+#: is the first sentence of the command's docstring (a test keeps the two equal).
+COMMANDS: dict[str, tuple[str, str, str]] = {
+    "candidates": ("narmax.cli.candidates", "candidates",
+                   "List the candidate set of SPEC (poly:…, additive:…, terms:…)."),
+    "demo": ("narmax.cli.demo", "demo",
+             "The main job: simulate the aeroelastic system, detect its structure, compare with the truth."),
+    "fit": ("narmax.cli.fit", "fit",
+            "Structure detection (or, with --method none, estimation of the whole candidate set) on DATA."),
+    "montecarlo": ("narmax.cli.montecarlo", "montecarlo",
+                   "The paper's Monte-Carlo protocol: exact/over/under rates per method, SNR and N."),
+    "scale-search": ("narmax.cli.scale_search", "scale_search",
+                     "Scaled-tanh structure detection with cross-validation over a grid of scale factors."),
+    "simulate": ("narmax.cli.simulate", "simulate",
+                 "Simulate a system and write its data and exact NARMAX truth."),
+}
+
+
+class LazyGroup(click.Group):
+    """A click group whose subcommands are imported when they are invoked, not when the group is built.
+
+    Parameters
+    ----------
+    *args
+        Positional arguments of :class:`click.Group`.
+    lazy_commands : dict
+        Command name -> ``(module, attribute, short help)``; the command object is
+        ``getattr(importlib.import_module(module), attribute)``.
+    **kwargs
+        Keyword arguments of :class:`click.Group`.
+    """
+
+    def __init__(self, *args, lazy_commands: dict[str, tuple[str, str, str]], **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.lazy_commands = dict(lazy_commands)
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        """Names of the eager and the lazy commands, sorted."""
+        return sorted(set(super().list_commands(ctx)) | set(self.lazy_commands))
+
+    def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:
+        """The command ``cmd_name``, importing its module on first use (None for an unknown name)."""
+        if cmd_name in self.commands or cmd_name not in self.lazy_commands:
+            return super().get_command(ctx, cmd_name)
+        module, attribute, _ = self.lazy_commands[cmd_name]
+        command = getattr(importlib.import_module(module), attribute)
+        self.add_command(command, cmd_name)
+        return command
+
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        """The ``Commands:`` section of the help, from the table's short help texts (nothing is imported)."""
+        names = self.list_commands(ctx)
+        if not names:
+            return
+        limit = formatter.width - 6 - max(len(name) for name in names)
+        rows = []
+        for name in names:
+            if name in self.commands:
+                short = self.commands[name].get_short_help_str(limit)
+            else:
+                short = click.Command(name, help=self.lazy_commands[name][2]).get_short_help_str(limit)
+            rows.append((name, short))
+        with formatter.section("Commands"):
+            formatter.write_dl(rows)
+
+
+@click.group(cls=LazyGroup, lazy_commands=COMMANDS, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="narmax")
+def cli() -> None:
+    """NARMAX identification with structure detection (bootstrap, t-test, stepwise, FROLS)."""
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line and return its exit status.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments after ``narmax`` (default: ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        0 on success, 2 on bad input (after one line ``error: …`` on stderr), 130 when interrupted.
+    """
+    try:
+        cli.main(args=argv, prog_name="narmax", standalone_mode=False)
+    except click.exceptions.Exit as exc:
+        return int(exc.exit_code)
+    except click.ClickException as exc:
+        click.echo(f"error: {exc.format_message()}", err=True)
+        return 2
+    except click.exceptions.Abort:
+        click.echo("error: interrupted", err=True)
+        return 130
+    except KeyboardInterrupt:
+        click.echo("error: interrupted (finished work is kept in the store)", err=True)
+        return 130
+    except NarmaxError as exc:
+        click.echo(f"error: {exc}", err=True)
+        return 2
+    except (OSError, MemoryError) as exc:
+        click.echo(f"error: {exc}", err=True)
+        return 2
+    return 0

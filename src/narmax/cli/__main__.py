@@ -1,0 +1,7 @@
+"""``python -m narmax.cli``: the ``narmax`` command line."""
+
+import sys
+
+from . import main
+
+sys.exit(main())

@@ -1,0 +1,60 @@
+"""``narmax fit``: structure detection on a data file (contract §3-4)."""
+
+from __future__ import annotations
+
+import time
+import warnings
+
+import click
+
+from .data_options import DataOptions, data_options
+from .methods import METHODS_HELP, list_methods_option
+from .output import echo_warnings, write_json
+
+__all__ = ["fit"]
+
+
+@click.command("fit")
+@click.argument("path", metavar="DATA", type=click.Path(dir_okay=False))
+@data_options()
+@click.option("--candidates", "spec", default="additive:nu=4,nz=4,ne=4,basis=tanh", show_default=True,
+              help="Candidate-set spec.")
+@click.option("--method", default="bootstrap", show_default=True, help=f"Structure-detection method: {METHODS_HELP}.")
+@list_methods_option
+@click.option("--alpha", type=float, default=0.05, show_default=True, help="Significance level.")
+@click.option("--n-bootstrap", type=int, default=100, show_default=True, help="Bootstrap replicates B.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of every random draw.")
+@click.option("--max-iter", type=click.IntRange(min=1), default=50, show_default=True, help="ELS iteration limit.")
+@click.option("--estimator", type=click.Choice(["auto", "els", "pem"]), default="auto", show_default=True,
+              help="Estimator of models with noise terms: ELS, prediction error (Gauss-Newton), or ELS that "
+                   "switches to prediction error when it does not converge.")
+@click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the result JSON here.")
+@click.option("--model-out", type=click.Path(dir_okay=False), help="Write the model JSON (load with NarmaxModel.load).")
+def fit(path: str, data: DataOptions, spec: str, method: str, alpha: float, n_bootstrap: int, seed: int,
+        max_iter: int, estimator: str, json_path: str | None, model_out: str | None) -> None:
+    """Structure detection (or, with --method none, estimation of the whole candidate set) on DATA.
+
+    DATA is a CSV, MAT or Parquet file.
+    """
+    from ..estimator import NarmaxRegressor, fit_result_dict
+
+    t0 = time.perf_counter()
+    record, val_rec, _ = data.load(path)
+    val = None if val_rec is None else [val_rec]
+    est = NarmaxRegressor(candidates=spec, method=method, alpha=alpha, n_bootstrap=n_bootstrap, seed=seed,
+                          max_iter=max_iter, method_options={"estimator": estimator})
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        est.fit([record])
+    messages = [str(w.message) for w in caught]
+    echo_warnings(messages)
+    result = fit_result_dict(est, [record], val, elapsed_s=time.perf_counter() - t0)
+    result["warnings"] = messages
+    click.echo(est.model_.equation())
+    fit_line = ", ".join(f"{k} {v:.2f} %" for k, v in result["fit"].items())
+    click.echo(f"identification: {fit_line}")
+    if val is not None:
+        click.echo("validation:     " + ", ".join(f"{k} {v:.2f} %" for k, v in result["validation_fit"].items()))
+    write_json(json_path, result)
+    if model_out:
+        est.model_.save(model_out)

@@ -1,0 +1,49 @@
+"""The structure-detection methods in the help texts, and ``--list-methods``.
+
+The help of ``--method`` must not import the method registry (:func:`narmax.selection.method_names`):
+that loads SciPy and numba, and ``narmax fit --help`` starts without them.  So the help names the
+built-in methods from :data:`BUILTIN_METHODS` (a test keeps it equal to the registry), and
+``--list-methods`` asks the registry itself, which also lists methods registered by user code.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import click
+
+__all__ = ["BUILTIN_METHODS", "METHODS_HELP", "list_methods_option"]
+
+#: The built-in structure-detection methods, as registered by :mod:`narmax.selection`.
+BUILTIN_METHODS = ("bootstrap", "ttest", "stepwise", "frols", "frols+bootstrap", "frols+ttest", "none")
+
+#: The list of methods for the help of ``--method`` / ``--methods``.
+METHODS_HELP = f"{', '.join(BUILTIN_METHODS[:-1])} or {BUILTIN_METHODS[-1]} (see --list-methods)"
+
+
+def _list_methods(ctx: click.Context, _param: click.Parameter, value: bool) -> None:
+    if not value or ctx.resilient_parsing:
+        return
+    from ..selection import method_names
+
+    for name in method_names():
+        click.echo(name)
+    ctx.exit(0)
+
+
+def list_methods_option(command: Callable[..., Any]) -> Callable[..., Any]:
+    """Add the eager flag ``--list-methods`` (print the registered methods, one a line, and exit).
+
+    Parameters
+    ----------
+    command : callable
+        The click command callback.
+
+    Returns
+    -------
+    callable
+        The callback with the option attached.
+    """
+    return click.option("--list-methods", is_flag=True, expose_value=False, is_eager=True, callback=_list_methods,
+                        help="List the registered structure-detection methods and exit.")(command)
