@@ -53,14 +53,14 @@ def parse_list(text: str | None, option: str, *, empty: str | None = None) -> li
 
 
 def parse_columns(text: str | None, option: str) -> list[str]:
-    """Column names ``NAME[,NAME...]`` of ``--input`` or ``--columns``.
+    """Column names ``NAME[,NAME...]`` of ``--input`` or ``--columns`` (a :func:`parse_list` with its own message).
 
     Parameters
     ----------
     text : str or None
-        The option value.
+        The value of ``--input`` or ``--columns``.
     option : str
-        Option name for error messages.
+        Which of the two, for the message.
 
     Returns
     -------
