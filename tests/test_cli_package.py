@@ -49,10 +49,15 @@ def test_help_imports_no_heavy_module(args):
     assert loaded == [], f"narmax {' '.join(args)} imported {loaded}"
 
 
+def test_running_a_command_imports_what_it_needs(tmp_path):
+    # the control of the test above: loaded_by sees the imports of a command that does work
+    code, _, loaded = loaded_by(["simulate", "aeroelastic", "--n", "300", "--out", str(tmp_path / "s.csv")])
+    assert code == 0 and "pandas" in loaded
+
+
 def test_list_methods_asks_the_registry():
-    code, out, loaded = loaded_by(["fit", "--list-methods"])
+    code, out, _ = loaded_by(["fit", "--list-methods"])
     assert code == 0 and out.split() == narmax.method_names()
-    assert "scipy.stats" in loaded  # the control: the check above can see a heavy import
 
 
 def test_help_names_every_registered_method():

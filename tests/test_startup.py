@@ -24,7 +24,7 @@ def loaded_after(code: str) -> list[str]:
 def test_import_narmax_is_lazy():
     assert loaded_after("import narmax") == []
     assert loaded_after("import narmax; narmax.Term.parse('u(n-1)')") == []
-    assert "scipy.stats" in loaded_after("import narmax; narmax.NarmaxRegressor")  # the control: it can fail
+    assert {"pandas", "numba"} <= set(loaded_after("import narmax, pandas, numba"))  # the control: it can fail
 
 
 def test_lazy_exports_resolve_to_their_definitions():
