@@ -65,7 +65,7 @@ def run() -> dict[str, dict]:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
                     sel = select_structure(design, method, seed=seed, **opts)
-                fit = sel.els
+                fit = sel.fit
                 out[label] = {
                     "terms": [design.term_names[c] for c in sel.selected],
                     "theta": _floats(fit.theta),

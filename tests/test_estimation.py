@@ -7,9 +7,18 @@ import pytest
 import statsmodels.api as sm
 
 from conftest import BILLINGS_TERMS, BILLINGS_THETA, billings_narmax
-from narmax import Design, ELSDivergenceError, RankDeficientError, Record, extended_least_squares, lstsq_qr
+from narmax import (
+    Design,
+    ELSDivergenceError,
+    ELSResult,
+    ParameterError,
+    RankDeficientError,
+    Record,
+    extended_least_squares,
+    lstsq_qr,
+)
 from narmax.candidates import parse_spec
-from narmax.estimation import parameter_stats
+from narmax.estimation import PEMResult, parameter_stats
 from narmax.terms import parse_terms
 
 
@@ -80,7 +89,12 @@ def test_rank_deficient_names_dependent_terms():
     design = Design(parse_terms(["1", "u(n-1)", "u(n-1)^2"]), Record(np.ones(300) * 2.0, z))
     with pytest.raises(RankDeficientError, match="linear combination of") as info:
         extended_least_squares(design)
-    assert set(info.value.dependent_terms) >= {"1"} or "u(n-1)" in str(info.value)
+    # with u constant all three columns are proportional: one independent column; pivoting keeps the
+    # largest, u(n-1)^2 (= 4), and names the first dependent column through it, listing every dependent one
+    msg = str(info.value)
+    assert "(1 of 3 independent columns)" in msg, msg
+    assert set(info.value.dependent_terms) == {"u(n-1)", "u(n-1)^2"}
+    assert "dependent columns: 'u(n-1)', '1'" in msg, msg
     design = Design(parse_terms(["u(n-1)", "u(n-2)", "z(n-1)"]), Record(np.column_stack([u]), z))
     psi = design.matrix()
     psi[:, 2] = 2 * psi[:, 0] - psi[:, 1]
@@ -125,7 +139,7 @@ def test_multi_record_rows_never_cross_boundaries():
     np.testing.assert_array_equal(d.target[48:], b.z[2:])
 
 
-def test_pem_refinement_recovers_aeroelastic_truth_where_els_oscillates():
+def test_pem_recovers_aeroelastic_truth_where_els_oscillates():
     """Output noise on a lightly damped system breaks the SPR condition ELS needs; Gauss-Newton PEM does not."""
     from narmax.systems.aeroelastic import paper_preset
 
@@ -136,9 +150,57 @@ def test_pem_refinement_recovers_aeroelastic_truth_where_els_oscillates():
     with pytest.warns(UserWarning, match="stalled"):
         els = extended_least_squares(design, max_iter=100)
     assert not els.converged and els.iterations < 40  # stopped on stagnation, not at the limit
-    pem = extended_least_squares(design, refine="pem")
-    assert pem.refinement == "pem" and pem.converged and pem.excluded_rows > 0
-    z = (pem.theta - truth.coefficients) / np.sqrt(np.diag(pem.covariance()))
+    assert els.estimator == "els"
+    pem = extended_least_squares(design, estimator="pem")
+    assert isinstance(pem, PEMResult) and pem.estimator == "pem" and pem.converged and pem.excluded_rows > 0
+    assert pem.iterations == els.iterations and pem.pem_iterations >= 1  # ELS first, then Gauss-Newton
+    z = (pem.theta - truth.coefficients) / pem.bse
     assert np.all(np.abs(z) < 4), z
     z_els = (els.theta - truth.coefficients) / np.sqrt(np.diag(els.covariance()))
     assert np.max(np.abs(z_els)) > 10
+    # "auto": ELS stalls within its 4-iteration window, hands over to a cold prediction-error fit
+    auto = extended_least_squares(design, estimator="auto", warn=False)
+    assert auto.estimator == "pem" and auto.converged and 8 <= auto.iterations < els.iterations
+    assert np.all(np.abs((auto.theta - truth.coefficients) / auto.bse) < 4)
+    # the deprecated refine= spelling maps onto estimator= and gives the same estimate
+    with pytest.warns(DeprecationWarning, match="refine='pem' is deprecated"):
+        old = extended_least_squares(design, refine="pem")
+    np.testing.assert_array_equal(old.theta, pem.theta)
+    with pytest.warns(DeprecationWarning):
+        assert old.refinement == "pem" and old.refine_iterations == pem.pem_iterations
+
+
+def test_auto_keeps_els_where_it_converges_and_names_the_estimator():
+    u, z, _ = billings_narmax(1500, 4)
+    design = Design(parse_terms(BILLINGS_TERMS), Record(u, z))
+    els = extended_least_squares(design)
+    auto = extended_least_squares(design, estimator="auto")
+    assert isinstance(auto, ELSResult) and auto.estimator == "els" and auto.converged
+    np.testing.assert_array_equal(auto.theta, els.theta)
+    with pytest.warns(DeprecationWarning):
+        assert extended_least_squares(design, refine="none").estimator == "els"
+    with pytest.warns(DeprecationWarning, match="auto_switch"):
+        extended_least_squares(design, estimator="auto", auto_switch=10)
+    ls = extended_least_squares(design, [0, 1, 2])
+    assert ls.estimator == "ls" and ls.iterations == 0
+    with pytest.raises(ParameterError, match="estimator must be one of"):
+        extended_least_squares(design, estimator="newton")
+    with pytest.raises(ParameterError, match="not both"):
+        extended_least_squares(design, estimator="els", refine="pem")
+
+
+def test_results_have_statsmodels_accessors():
+    rng = np.random.default_rng(2)
+    u = rng.uniform(-1, 1, 400)
+    z = np.zeros(400)
+    for k in range(1, 400):
+        z[k] = 0.5 * z[k - 1] + 0.7 * u[k - 1] + 0.1 * rng.normal()
+    design = Design(parse_terms(["z(n-1)", "u(n-1)", "1"]), Record(u, z))
+    res = extended_least_squares(design)
+    ref = sm.OLS(design.target, design.matrix()).fit()
+    np.testing.assert_allclose(res.params, ref.params, rtol=1e-10)
+    np.testing.assert_allclose(res.bse, ref.bse, rtol=1e-9)
+    np.testing.assert_allclose(res.cov_params(), ref.cov_params(), rtol=1e-9)
+    np.testing.assert_allclose(res.tvalues, ref.tvalues, rtol=1e-9)
+    np.testing.assert_allclose(res.pvalues, ref.pvalues, rtol=1e-6, atol=1e-300)
+    np.testing.assert_allclose(res.conf_int(0.1), ref.conf_int(alpha=0.1), rtol=1e-9)

@@ -14,9 +14,9 @@ import scipy.linalg
 import statsmodels.api as sm
 
 from narmax import Design, ParameterError, Record, Term, extended_least_squares, parse_spec
+from narmax.estimation.sandwich import pem_gradient
 from narmax.selection import SelectionWarning, SubsetFitter, method_names, select_structure
 from narmax.selection._known_systems import speed_system, system_s1, system_s3, system_s4
-from narmax.selection._pem import els_unscaled_covariance, pem_gradient
 from narmax.selection.bootstrap import BootstrapTester, bootstrap_replicates, min_replicates
 from narmax.selection.stepwise import f_thresholds
 
@@ -66,7 +66,7 @@ def test_billings_narmax_exact_structure(method, seed):
     theta = dict(
         zip(
             selected_names(design, res),
-            res.els.theta[np.argsort([design.term_names[i] for i in res.selected])],
+            res.fit.theta[np.argsort([design.term_names[i] for i in res.selected])],
             strict=True,
         )
     )
@@ -82,9 +82,10 @@ def test_result_records_history_and_statistics(s3):
     assert res.info["n_bootstrap"] == 100
     assert res.history, "elimination must record its steps"
     for h in res.history:
-        assert {"step", "action", "removed", "added", "statistic", "statistic_name", "n_terms"} <= set(h)
-    removed = [t for h in res.history for t in h["removed"]]
-    added = [t for h in res.history for t in h["added"]]
+        assert {"step", "action", "removed", "added", "statistic", "statistic_name", "n_terms",
+                "els_iterations"} == set(h.to_dict())
+    removed = [t for h in res.history for t in h.removed]
+    added = [t for h in res.history for t in h.added]
     assert set(removed) - set(added) == set(design.term_names) - set(selected_names(design, res))
     k = res.n_terms
     for arr in (res.std_errors, res.ci_low, res.ci_high, res.statistics["asl"], res.statistics["boot_z"]):
@@ -98,9 +99,15 @@ def test_none_method_and_estimator_options(s3):
     design, _ = s3
     res = select_structure(design, "none", max_iter=30, tol=1e-6)
     assert res.n_terms == design.p
-    # the estimator always passes max_iter and tol
+    assert res.fit.estimator == "els" and res.info["estimator"] == "els" and res.fit.converged
+    assert res.info.els_iterations == res.fit.iterations <= 30
+    # NarmaxRegressor always passes max_iter and tol: where they do not bind, nothing changes
     for method in METHODS:
-        select_structure(design, method, max_iter=40, tol=1e-6)
+        given = select_structure(design, method, max_iter=40, tol=1e-6)
+        default = select_structure(design, method)
+        np.testing.assert_array_equal(given.selected, default.selected)
+        np.testing.assert_array_equal(given.fit.theta, default.fit.theta)
+        assert given.info.els_iterations <= 40 and given.fit.converged, method
 
 
 # --------------------------------------------------------------------------- estimation pieces
@@ -120,7 +127,8 @@ def test_subset_fitter_matches_ols_and_core_els(s3):
     assert a.iterations == b.iterations
     np.testing.assert_allclose(b.theta, a.theta, atol=1e-12)
     np.testing.assert_allclose(b.residuals, a.residuals, atol=1e-12)
-    els = fitter.to_els_result(b)
+    els = fitter.result(b)
+    assert els.estimator == a.estimator == "els"
     np.testing.assert_allclose(els.covariance(), a.covariance(), rtol=1e-8, atol=1e-16)
     np.testing.assert_allclose(els.psi[:, els.fit.perm], els.fit.q @ els.fit.r, atol=1e-12)
 
@@ -153,8 +161,8 @@ def test_vectorised_bootstrap_equals_per_replicate_lstsq_loop(s3):
     np.testing.assert_allclose(fast, loop, rtol=1e-9, atol=1e-12)
     # the blocked, threaded product equals the one-block product exactly
     blocks = [(b0, b0 + 10, np.ascontiguousarray(idx[:, b0 : b0 + 10])) for b0 in (0, 10, 20)]
-    one = fitter.resampled_product(fit, e, idx)
-    many = fitter.resampled_product(fit, e, blocks, block_rows=333, workers=3)
+    one = fit.resampled_product(fitter, e, idx)
+    many = fit.resampled_product(fitter, e, blocks, block_rows=333, workers=3)
     np.testing.assert_allclose(many, one, rtol=1e-12, atol=1e-14)
 
 
@@ -193,23 +201,42 @@ def test_pem_gradient_is_the_derivative_of_the_prediction_errors(s3):
         step[j] = h
         num = -(errors(fit.theta + step) - errors(fit.theta - step)) / (2 * h)
         np.testing.assert_allclose(grad[:, j], num, rtol=1e-4, atol=1e-6)
-    cov = els_unscaled_covariance(fitter, fit)
+    cov = fit.asymptotic_unscaled_covariance(fitter)
     assert np.all(np.diag(cov) > 0)
 
 
-def test_f_thresholds_keep_f_out_below_f_in():
+def test_f_thresholds_are_the_f_quantiles_and_f_out_never_exceeds_f_in(s3):
+    from scipy import stats
+
     for n in (50, 500, 5000):
         for p in (1, 5, 20):
             for a_in in (1e-4, 0.01, 0.05):
                 for a_out in (a_in, 2 * a_in, 0.2):
                     f_in, f_out = f_thresholds(a_in, a_out, n, p)
-                    assert f_out <= f_in
+                    # the thresholds are the critical values of F(1, N - p - 1) and F(1, N - p) …
+                    assert f_in == pytest.approx(stats.f.isf(a_in, 1, n - p - 1), rel=1e-12)
+                    assert f_out == pytest.approx(stats.f.isf(a_out, 1, n - p), rel=1e-12)
+                    # … and with a_out >= a_in that ordering holds without any capping
+                    assert stats.f.isf(a_out, 1, n - p) <= stats.f.isf(a_in, 1, n - p - 1)
+                # a_out < a_in would put F_out above F_in: the threshold is capped there
+                uncapped = stats.f.isf(a_in / 10, 1, n - p)
+                assert uncapped > f_thresholds(a_in, a_in, n, p)[0]
+                assert f_thresholds(a_in, a_in / 10, n, p)[1] == f_thresholds(a_in, a_in / 10, n, p)[0]
+    # the thresholds stepwise compared its statistics with: F(1 - alpha; 1, N - n_terms) for an entry (the
+    # model after it has n_terms) and for a removal (with alpha_out = alpha_in the cap does not bind)
+    design, _ = s3
+    res = select_structure(design, "stepwise", correction="none", alpha=0.2)
+    changes = [h for h in res.history if h.action in ("add", "remove")]
+    assert changes
+    for h in changes:
+        assert h.threshold == pytest.approx(stats.f.isf(0.2, 1, design.n_rows - h.n_terms), rel=1e-12)
+        assert (h.statistic >= h.threshold) if h.action == "add" else (h.statistic < h.threshold)
 
 
 def test_frols_error_reduction_ratios(s3):
     design, _ = s3
     res = select_structure(design, "frols", criterion="bic")
-    err = [h["statistic"] for h in res.history]
+    err = [h.statistic for h in res.history]
     assert all(0 <= v <= 1 for v in err) and sum(err) <= 1
     res_err = select_structure(design, "frols", criterion="err", err_tol=0.05)
     assert res_err.n_terms <= res.n_terms + 5
@@ -223,7 +250,7 @@ def test_same_seed_same_result(s3):
     a = select_structure(design, "bootstrap", seed=11)
     b = select_structure(design, "bootstrap", seed=11)
     assert np.array_equal(a.selected, b.selected)
-    assert np.array_equal(a.els.theta, b.els.theta)
+    assert np.array_equal(a.fit.theta, b.fit.theta)
     assert np.array_equal(a.ci_low, b.ci_low) and np.array_equal(a.ci_high, b.ci_high)
     c = select_structure(design, "bootstrap", seed=12)
     assert not np.array_equal(a.ci_low, c.ci_low)
@@ -240,7 +267,7 @@ from narmax.selection._known_systems import speed_system
 s = speed_system(4, n=6000)
 d = Design(parse_spec(s.spec).terms, s.record)
 r = select_structure(d, "bootstrap", seed=3)
-print(json.dumps({"terms": [int(i) for i in r.selected], "theta": [float(x).hex() for x in r.els.theta],
+print(json.dumps({"terms": [int(i) for i in r.selected], "theta": [float(x).hex() for x in r.fit.theta],
                   "lo": [float(x).hex() for x in r.ci_low]}))
 """
 
@@ -319,7 +346,7 @@ def test_candidate_set_too_large_preselects_with_a_warning():
     with pytest.warns(SelectionWarning, match="pre-selects"):
         res = select_structure(design, "bootstrap")
     assert res.info["preselected"] is not None
-    assert res.history[0]["action"] == "preselect"
+    assert res.history[0].action == "preselect"
     assert selected_names(design, res) == sorted(system.true_terms)
 
 
@@ -396,7 +423,7 @@ def test_explicit_q_is_orthonormal(s3):
     design, _ = s3
     fitter = SubsetFitter(design)
     fit = fitter.els(np.arange(design.p), tol=1e-8)
-    q = fitter.explicit_q(fit)
+    q = fit.explicit_q(fitter)
     np.testing.assert_allclose(q.T @ q, np.eye(fit.k), atol=1e-12)
     psi = design.matrix(fit.eps_in, fit.cols)
     np.testing.assert_allclose(psi[:, fit.pa], q @ fit.ra, atol=1e-10)

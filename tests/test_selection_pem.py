@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 
 from narmax import Design, ParameterError, parse_spec
+from narmax.estimation import FitCache, PemFit
+from narmax.estimation.pem import _ErrorRecursion, _gradient_matrix, burn_in_mask, pem_fit
 from narmax.selection import SubsetFitter, select_structure
-from narmax.selection._fitter import PemFit
 from narmax.selection._known_systems import system_s1, system_s3
-from narmax.selection._pem import _ErrorRecursion, _gradient_matrix, burn_in_mask, pem_fit, score_f
 from narmax.systems.benchmarks import get_system
 
 SPEC = "additive:nu=4,nz=4,ne=4,basis=tanh"
@@ -39,7 +39,7 @@ def test_pem_fit_of_the_full_candidate_set_is_unbiased_where_els_stalls(aero):
     assert not els.converged  # the SPR failure this estimator exists for
     fitter = SubsetFitter(design, estimator="pem")
     fit = fitter.els(np.arange(design.p))
-    assert isinstance(fit, PemFit) and fit.converged
+    assert isinstance(fit, PemFit) and fit.estimator == "pem" and fit.converged
     se = fit.std_errors()
     z_true = (fit.theta[true_cols] - coef) / se[true_cols]
     assert np.max(np.abs(z_true)) < 4.0, z_true
@@ -76,7 +76,7 @@ def test_fast_error_recursion_equals_the_reference_recursion(aero):
     theta[design.term_names.index("tanh[e(n-2)]")] = 0.3
     fast = _ErrorRecursion(design, cols, None)
     assert fast.encoded is not None
-    from narmax.pem import prediction_errors
+    from narmax.estimation.error_filter import prediction_errors
 
     np.testing.assert_allclose(fast(theta)[0], prediction_errors(design, cols, theta), rtol=1e-10, atol=1e-8)
 
@@ -91,8 +91,8 @@ def test_without_noise_terms_pem_is_least_squares_and_score_f_is_partial_f():
     pem = pem_fit(ls_fitter, model, np.zeros(model.size))
     np.testing.assert_allclose(pem.theta, ls.theta, rtol=1e-7, atol=1e-10)
     np.testing.assert_allclose(pem.std_errors(), ls.std_errors(), rtol=1e-6)
-    f_ls, dof_ls = ls_fitter.partial_f(ls, others)
-    f_pem, dof_pem = score_f(ls_fitter, pem, others)
+    f_ls, dof_ls = ls.partial_f(ls_fitter, others)
+    f_pem, dof_pem = pem.partial_f(ls_fitter, others)
     assert dof_ls == dof_pem
     np.testing.assert_allclose(f_pem, f_ls, rtol=1e-6)
 
@@ -101,12 +101,12 @@ def test_auto_switches_to_pem_only_where_els_fails(aero):
     design, _, _ = aero
     auto = SubsetFitter(design, estimator="auto")
     fit = auto.els(np.arange(design.p), warn=False)
-    assert auto.use_pem and isinstance(fit, PemFit)
+    assert auto.use_pem and fit.estimator == "pem"
     s3 = system_s3(1)
     d3 = Design(parse_spec(s3.spec).terms, s3.record)
     auto3 = SubsetFitter(d3, estimator="auto")
     fit3 = auto3.els(np.arange(d3.p))
-    assert not auto3.use_pem and not isinstance(fit3, PemFit) and fit3.converged
+    assert not auto3.use_pem and fit3.estimator == "els" and fit3.converged
 
 
 def test_bootstrap_spread_of_a_pem_fit_matches_its_standard_errors(aero):
@@ -127,7 +127,8 @@ def test_detection_on_the_aeroelastic_system_finds_the_dominant_structure(aero):
     sel = set(res.selected.tolist())
     strong = [c for c, n in zip(true_cols, range(16), strict=True) if n < 4 or n >= 12]  # z and e lags
     assert set(strong) <= sel
-    assert res.els.refinement == "pem"
+    assert res.fit.estimator == "pem" and res.info.estimator == "pem"
+    assert res.info.els_iterations == res.fit.iterations and res.info.pem_iterations == res.fit.pem_iterations >= 1
 
 
 def test_burn_in_mask_is_bounded_by_record_length(aero):
@@ -146,17 +147,21 @@ def test_unknown_estimator_is_a_one_line_error(aero):
         select_structure(design, method="ttest", estimator="newton")
 
 
-def test_a_method_gives_the_same_model_whether_or_not_another_ran_first(aero):
-    """Cold fits are shared through the design; the result must not depend on it."""
+def test_a_shared_cache_saves_the_cold_fit_and_changes_nothing(aero):
+    """Methods given one FitCache share their cold fits; the results are those of separate caches."""
     design, _, _ = aero
-    first = select_structure(design, method="bootstrap", estimator="auto", correction="none", seed=1)
-    after = select_structure(design, method="ttest", estimator="auto", correction="none")
-    rec = design.records
-    fresh = Design(design.terms, rec, max_lag=design.max_lag)
+    cache = FitCache()
+    first = select_structure(design, method="bootstrap", estimator="auto", correction="none", seed=1, cache=cache)
+    stored, hits = len(cache), cache.hits
+    after = select_structure(design, method="ttest", estimator="auto", correction="none", cache=cache)
+    assert first.fit.estimator == "pem"
+    assert stored >= 1 and cache.hits > hits  # the ttest run found the cold fit of the bootstrap run
+    fresh = Design(design.terms, design.records, max_lag=design.max_lag)
     alone = select_structure(fresh, method="ttest", estimator="auto", correction="none")
-    assert first.els.refinement == "pem"
     np.testing.assert_array_equal(after.selected, alone.selected)
-    np.testing.assert_array_equal(after.els.theta, alone.els.theta)
+    np.testing.assert_array_equal(after.fit.theta, alone.fit.theta)
+    np.testing.assert_array_equal(after.ci_low, alone.ci_low)
+    assert "_auto_cold_fits" not in vars(design) and "_pem_cold_fits" not in vars(design)
 
 
 def test_long_data_use_a_coarse_start_and_still_reach_the_truth():
@@ -190,12 +195,13 @@ def test_cli_fit_reports_the_estimator(tmp_path):
 def test_method_none_hands_over_to_prediction_error_where_els_fails(aero):
     design, true_cols, coef = aero
     res = select_structure(design, method="none")
-    assert res.els.refinement == "pem" and res.info["estimator"] == "pem"
-    z = (res.els.theta[true_cols] - coef) / res.std_errors[true_cols]
+    assert res.fit.estimator == "pem" and res.info["estimator"] == "pem"
+    assert res.fit.iterations >= 1  # the ELS refits made before the switch rule handed over
+    z = (res.fit.theta[true_cols] - coef) / res.std_errors[true_cols]
     assert np.max(np.abs(z)) < 4.0
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         plain = select_structure(design, method="none", estimator="els")
-    assert plain.els.refinement == "none" and not plain.els.converged
+    assert plain.fit.estimator == "els" and plain.info.estimator == "els" and not plain.fit.converged
     with pytest.raises(ParameterError, match="option 'estimator' of method 'none'"):
         select_structure(design, method="none", estimator="newton")

@@ -200,17 +200,17 @@ class NarmaxRegressor:
         info = {
             "method": sel.method,
             "n_samples": int(sum(r.n_samples for r in records)),
-            "els_iterations": int(sel.els.iterations),
-            "els_converged": bool(sel.els.converged),
+            "els_iterations": int(sel.fit.iterations),
+            "els_converged": bool(sel.fit.converged),
         }
         return NarmaxModel(
             terms=terms,
-            coefficients=sel.els.theta,
+            coefficients=sel.fit.theta,
             std_errors=sel.std_errors,
             ci_low=sel.ci_low,
             ci_high=sel.ci_high,
-            sigma2=sel.els.sigma2,
-            dof=sel.els.dof,
+            sigma2=sel.fit.sigma2,
+            dof=sel.fit.dof,
             n_inputs=records[0].n_inputs,
             input_columns=records[0].input_columns,
             output_column=records[0].output_column,
@@ -299,17 +299,17 @@ def fit_result_dict(
         "dof": int(model.dof),
         "n_inputs": model.n_inputs,
         "els": {
-            "iterations": int(sel.els.iterations),
-            "converged": bool(sel.els.converged),
-            # the final model's estimator: "els", or "pem" (Gauss–Newton prediction error; then
-            # `iterations` counts ELS refits before it and `pem_iterations` its steps)
-            "estimator": "pem" if sel.els.refinement == "pem" else "els",
-            "pem_iterations": int(sel.els.refine_iterations),
+            "iterations": int(sel.fit.iterations),
+            "converged": bool(sel.fit.converged),
+            # the final model's estimator: "ls" (no noise terms), "els", or "pem" (Gauss–Newton
+            # prediction error; then `iterations` counts ELS refits before it and `pem_iterations` its steps)
+            "estimator": sel.fit.estimator,
+            "pem_iterations": int(sel.fit.pem_iterations),
         },
         "equation": model.equation(),
         "fit": model.fit_metrics(records),
-        "history": sel.history,
-        "selection_info": {k: v for k, v in sel.info.items() if _jsonable(v)},
+        "history": [h.to_dict() for h in sel.history],
+        "selection_info": {k: v for k, v in sel.info.to_dict().items() if _jsonable(v)},
         "elapsed_s": float(est.elapsed_s_ if elapsed_s is None else elapsed_s),
     }
     if validation is not None:

@@ -6,9 +6,10 @@
   several workers on few cores spin against each other.  :func:`blas_threads` limits every BLAS
   library loaded in the process (NumPy's and SciPy's bundled OpenBLAS) through ``threadpoolctl``
   and restores the previous setting on exit; :func:`single_threaded_blas` is ``blas_threads(1)``.
-* **Worker threads.**  The one large operation of structure detection, the bootstrap replicate
-  product, is parallelised by the library itself over fixed blocks whose arithmetic does not depend
-  on how many threads run them; :func:`worker_count` says how many threads to use.
+* **Worker threads.**  The large operations of structure detection — the bootstrap replicate
+  product and the O(N) projections of the sub-model fitter — are parallelised by the library itself
+  over fixed blocks whose arithmetic does not depend on how many threads run them (:func:`row_chunks`,
+  :func:`thread_map`); :func:`worker_count` says how many threads to use.
 * **Seeds.**  Every random draw comes from an explicit :class:`numpy.random.SeedSequence`
   (:func:`as_seed_sequence`); studies spawn one child sequence per task, so the same seed gives
   the same result on any number of workers.
@@ -18,14 +19,23 @@ from __future__ import annotations
 
 import contextlib
 import os
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
 
 from .errors import ParameterError
 
-__all__ = ["blas_threads", "single_threaded_blas", "worker_count", "as_seed_sequence"]
+__all__ = [
+    "blas_threads",
+    "single_threaded_blas",
+    "worker_count",
+    "as_seed_sequence",
+    "row_chunks",
+    "thread_map",
+    "ROW_CHUNK",
+]
 
 _CONTROLLER: Any = None
 
@@ -96,3 +106,42 @@ def as_seed_sequence(seed: Any) -> np.random.SeedSequence:
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
         raise ParameterError(f"seed must be a non-negative integer, a SeedSequence or None; got {seed!r}")
     return np.random.SeedSequence(int(seed))
+
+
+ROW_CHUNK = 16384
+"""Rows per block of the threaded O(N) kernels (fixed, so results do not depend on the thread count)."""
+
+_EXECUTOR: ThreadPoolExecutor | None = None
+
+
+def row_chunks(n: int) -> list[slice]:
+    """Fixed row blocks of ``n`` rows: one block up to 1.5 chunks, else :data:`ROW_CHUNK` rows (last one longer).
+
+    Parameters
+    ----------
+    n : int
+        Number of rows.
+    """
+    if n <= ROW_CHUNK * 3 // 2:
+        return [slice(0, n)]
+    edges = list(range(0, n - ROW_CHUNK // 2, ROW_CHUNK)) + [n]
+    return [slice(a, b) for a, b in zip(edges[:-1], edges[1:], strict=True)]
+
+
+def thread_map(fn: Callable[[Any], Any], items: list) -> list:
+    """``[fn(x) for x in items]`` on the shared worker threads (:func:`worker_count`), in order.
+
+    Parameters
+    ----------
+    fn : callable
+        Applied to every item; it must release the GIL (BLAS, LAPACK, compiled loops) to gain anything.
+    items : list
+        Work items (fixed blocks, so the result does not depend on the number of threads).
+    """
+    global _EXECUTOR
+    workers = worker_count()
+    if workers <= 1 or len(items) <= 1:
+        return [fn(x) for x in items]
+    if _EXECUTOR is None:
+        _EXECUTOR = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="narmax")
+    return list(_EXECUTOR.map(fn, items))

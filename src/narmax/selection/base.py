@@ -1,10 +1,7 @@
-"""The one interface every structure-detection method implements.
+"""The one interface every structure-detection method implements: :func:`select_structure`.
 
-A method is a function ``method(design, *, alpha, n_bootstrap, seed, forced, **options) ->
-SelectionResult`` registered under a name with :func:`register_method`; the estimator, the CLI and
-the studies call :func:`select_structure` and never know which method runs.
-
-Built-in methods (see ``docs/selection.md`` for the algorithms, options and the measurements
+The estimator, the CLI and the studies call :func:`select_structure` and never know which method
+runs.  Built-in methods (see ``docs/selection.md`` for the algorithms, options and the measurements
 behind every default):
 
 ``bootstrap``        residual bootstrap + backward elimination (Sec. IV.C) — the default
@@ -13,23 +10,27 @@ behind every default):
 ``frols``            orthogonal forward regression with the error-reduction ratio
 ``frols+bootstrap``  FROLS pre-selection, then bootstrap backward elimination
 ``frols+ttest``      FROLS pre-selection, then t-test backward elimination
-``none``             ELS of the whole candidate set
+``none``             estimation of the whole candidate set
+
+The registry itself is :mod:`narmax.selection.registry`, the result types :mod:`narmax.selection.results`
+(both re-exported here, where they used to live).
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
 from ..errors import NarmaxError, ParameterError
-from ..estimation import ELSResult, check_alpha, extended_least_squares, parameter_stats
+from ..estimation import FitCache, check_alpha
 from ..parallel import single_threaded_blas
 from ..regressors import Design
 from ..terms import Term
+from .registry import _METHODS, get_method, method_names, register_method
+from .results import SelectionResult, t_intervals
 
 __all__ = [
     "SelectionResult",
@@ -38,105 +39,19 @@ __all__ = [
     "method_names",
     "t_intervals",
     "resolve_forced",
+    "_METHODS",
 ]
-
-
-@dataclass
-class SelectionResult:
-    """Outcome of structure detection on a :class:`~narmax.regressors.Design`.
-
-    Attributes
-    ----------
-    method : str
-    selected : ndarray of int
-        Selected columns of the design, in candidate order.
-    els : ELSResult
-        Final ELS estimate of the selected model.
-    std_errors, ci_low, ci_high : ndarray
-        Per selected term: standard errors and the (1 − alpha) interval the method used
-        (t-based, or bootstrap percentile).
-    history : list of dict
-        Elimination / inclusion steps: ``{"step", "action", "removed", "added", "statistic",
-        "statistic_name", "n_terms", "els_iterations"}``.
-    info : dict
-        Method-specific details (ELS iterations, bootstrap settings, warnings, ``elapsed_s`` …).
-    statistics : dict of str to ndarray
-        Per selected term statistics, e.g. ``"t"``, ``"p_value"`` (t test), ``"boot_z"``,
-        ``"asl"`` (bootstrap achieved significance level), ``"F_out"`` (stepwise), ``"err"``
-        (FROLS error-reduction ratio).
-    """
-
-    method: str
-    selected: np.ndarray
-    els: ELSResult
-    std_errors: np.ndarray
-    ci_low: np.ndarray
-    ci_high: np.ndarray
-    history: list[dict[str, Any]] = field(default_factory=list)
-    info: dict[str, Any] = field(default_factory=dict)
-    statistics: dict[str, np.ndarray] = field(default_factory=dict)
-
-    @property
-    def elapsed_s(self) -> float:
-        """Wall-clock time of the detection (seconds)."""
-        return float(self.info.get("elapsed_s", float("nan")))
-
-    @property
-    def n_terms(self) -> int:
-        """Number of selected terms."""
-        return int(self.selected.shape[0])
-
-    def terms(self, design: Design) -> list[Term]:
-        """The selected terms of ``design``."""
-        return [design.terms[i] for i in self.selected]
-
-
-MethodFunc = Callable[..., SelectionResult]
-_METHODS: dict[str, MethodFunc] = {}
-
-
-def register_method(name: str, func: MethodFunc | None = None):
-    """Register a structure-detection method under ``name`` (usable as a decorator).
-
-    Parameters
-    ----------
-    name : str
-        Method name used by :func:`select_structure`, the estimator and the CLI.
-    func : callable, optional
-        The method; omit to use as a decorator.
-
-    Returns
-    -------
-    callable
-        The registered function (or the decorator).
-    """
-
-    def deco(f: MethodFunc) -> MethodFunc:
-        _METHODS[name] = f
-        return f
-
-    return deco(func) if func is not None else deco
-
-
-def method_names() -> list[str]:
-    """Names of the registered methods."""
-    _load_builtin()
-    return sorted(_METHODS)
-
-
-def _load_builtin() -> None:
-    # importing the package registers every built-in method
-    from .. import selection  # noqa: F401
-
-
-def t_intervals(els: ELSResult, alpha: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Standard errors and t-based (1 − alpha) intervals of an ELS estimate (Eqs. 11-12)."""
-    st = parameter_stats(els.theta, els.covariance(), els.dof, alpha)
-    return st.std_errors, st.ci_low, st.ci_high
 
 
 def resolve_forced(design: Design, forced: Sequence[int | str | Term]) -> list[int]:
     """Column indices of forced terms given as indices, canonical text or :class:`Term` objects.
+
+    Parameters
+    ----------
+    design : Design
+        The candidate set.
+    forced : sequence of int, str or Term
+        The forced terms.
 
     Raises
     ------
@@ -172,6 +87,7 @@ def select_structure(
     n_bootstrap: int = 100,
     seed: int | np.random.SeedSequence | None = 0,
     forced: Sequence[int | str | Term] = (),
+    cache: FitCache | None = None,
     **options: Any,
 ) -> SelectionResult:
     """Run structure detection ``method`` on ``design``.
@@ -191,6 +107,10 @@ def select_structure(
         Seed of every random draw (``None``: fresh entropy, recorded in ``info["seed_entropy"]``).
     forced : sequence of int, str or Term
         Terms that are always kept (column indices, canonical text or Terms).
+    cache : FitCache, optional
+        Cold fits to share with other calls on the same design (e.g. the methods of one Monte-Carlo
+        realization: pass them one cache).  Default: a fresh cache for this call.  The result does not
+        depend on it, only the time.
     **options
         Method-specific options (see ``docs/selection.md``); unknown names raise
         :class:`~narmax.errors.ParameterError`.
@@ -199,54 +119,24 @@ def select_structure(
     -------
     SelectionResult
     """
-    _load_builtin()
     alpha = check_alpha(alpha)
-    if method not in _METHODS:
-        raise ParameterError(
-            f"unknown structure-detection method {method!r} (known: {', '.join(sorted(_METHODS))})"
-        )
+    func = get_method(method)
     forced_idx = resolve_forced(design, forced)
+    cache = FitCache() if cache is None else cache
     t0 = time.perf_counter()
     with single_threaded_blas():
-        result = _METHODS[method](
-            design, alpha=alpha, n_bootstrap=n_bootstrap, seed=seed, forced=forced_idx, **options
+        result = func(
+            design, alpha=alpha, n_bootstrap=n_bootstrap, seed=seed, forced=forced_idx, cache=cache, **options
         )
-    result.info["elapsed_s"] = time.perf_counter() - t0
-    result.info.setdefault("method", method)
+    result.info.elapsed_s = time.perf_counter() - t0
+    if not result.info.method:
+        result.info.method = method
+    if result.info.alpha is None:
+        result.info.alpha = alpha
+    if result.info.estimator is None:
+        result.info.estimator = result.fit.estimator
+    if result.info.els_iterations is None:
+        result.info.els_iterations = int(result.fit.iterations)
+        result.info.pem_iterations = int(result.fit.pem_iterations)
+        result.info.els_converged = bool(result.fit.converged)
     return result
-
-
-@register_method("none")
-def _no_selection(
-    design: Design, *, alpha: float, n_bootstrap: int, seed, forced, **options
-) -> SelectionResult:
-    """Estimate the whole candidate set (no structure detection) by ELS or prediction error.
-
-    ``estimator="els"`` is the core ELS; ``"auto"`` (default) the same, handing over to the selection
-    layer's prediction-error fit when ELS does not converge; ``"pem"`` the prediction-error fit.
-    """
-    from ._fitter import ESTIMATORS, SubsetFitter
-
-    estimator = options.pop("estimator", "auto")
-    if estimator not in ESTIMATORS:
-        raise ParameterError(f"option 'estimator' of method 'none' must be one of {', '.join(ESTIMATORS)}; "
-                             f"got {estimator!r}")
-    kw = _els_options(options)
-    els = None
-    if estimator != "pem":
-        els = extended_least_squares(design, **kw, warn=estimator == "els")
-    if els is None or (estimator == "auto" and not els.converged and design.noise_mask.any()):
-        fitter = SubsetFitter(design, kw.get("residuals", "regression"), estimator="pem")
-        fit = fitter.els(np.arange(design.p), max_iter=kw.get("max_iter", 50))
-        els = fitter.to_els_result(fit)
-    se, lo, hi = t_intervals(els, alpha)
-    info = {"els_iterations": els.iterations, "els_converged": els.converged, "estimator": els.refinement}
-    return SelectionResult("none", els.columns, els, se, lo, hi, [], info)
-
-
-def _els_options(options: dict[str, Any]) -> dict[str, Any]:
-    allowed = {"max_iter", "tol", "residuals"}
-    unknown = set(options) - allowed
-    if unknown:
-        raise ParameterError(f"unknown option(s) for this method: {', '.join(sorted(unknown))}")
-    return {k: options[k] for k in allowed if k in options}

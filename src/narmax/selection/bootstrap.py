@@ -1,21 +1,25 @@
-"""Bootstrap structure detection with backward elimination (paper Sec. IV.C, Eqs. 14–15).
+"""Bootstrap structure detection with backward elimination (paper Sec. IV.C, Eqs. 14–15), and ``frols+bootstrap``.
 
-Each elimination step estimates the current model by ELS, giving Ψ, θ̂ and the residuals ε̂.
+Each elimination step estimates the current model, giving Ψ, θ̂ and the residuals ε̂.
 B bootstrap data sets Z* = Ψθ̂ + ε* (Eq. 14) are formed by resampling ε̂ with replacement, and
 re-estimated: with Ψ = QR,
 
     θ*_b = θ̂ + R⁻¹Qᵀε*_b,     all b at once:  Θ* = θ̂ 1ᵀ + R⁻¹ (Qᵀ E*),  E* = [ε*_1 … ε*_B],
 
-one ``(p × N)(N × B)`` product and one triangular solve from the factorisation the ELS fit already
-has (no loop of least-squares solves).  ``Qᵀ E*`` is accumulated over row blocks so ``E*`` is
-never stored whole.  The replicates give percentile intervals (Eq. 15) and bootstrap standard
-errors; a term whose interval contains zero is insignificant, and backward elimination proceeds
-as in :mod:`narmax.selection.elimination`.
+one ``(p × N)(N × B)`` product and one small solve from the factorisation the fit already has (no
+loop of least-squares solves; the kernel is :mod:`narmax.estimation.bootstrap_kernel`).  ``Qᵀ E*`` is
+accumulated over row blocks so ``E*`` is never stored whole.  The replicates give percentile
+intervals (Eq. 15) and bootstrap standard errors; backward elimination proceeds as in
+:mod:`narmax.selection.elimination`.  ``frols+bootstrap`` starts it from a FROLS pre-selection.
 
 Decisions (measured; see ``docs/selection.md``)
 -----------------------------------------------
-* Noise regressors are held **fixed** within the replicates (``noise_regressors="fixed"``): the
-  e-columns of Ψ are those of the final ELS iteration, so all replicates share one factorisation.
+* Noise regressors are re-estimated to first order within the replicates
+  (``noise_regressors="linearized"``): θ* − θ̂ = M⁻¹Qᵀε* with M = QᵀΨ̃
+  (:mod:`narmax.estimation.sandwich`) — calibrated like a full model-based refit at the cost of one
+  filter pass.  ``"fixed"`` holds the e-columns of the final ELS iteration fixed (a noisy copy of the
+  Eq. 10 t test); ``"refit"`` re-simulates and re-runs ELS per replicate (B full fits).
+  A prediction-error fit's replicates are always the linearised re-estimates (Ψ̃ᵀΨ̃)⁻¹Ψ̃ᵀε*.
 * One resampling pattern (the index matrix) is drawn once per detection from the seed and reused
   at every elimination step (common random numbers): step-to-step differences then reflect the
   model change, not fresh Monte-Carlo noise.
@@ -24,21 +28,25 @@ Decisions (measured; see ``docs/selection.md``)
 * ``interval="normal"`` (default): the decision at the per-term level uses the bootstrap
   standard error, θ̂ ± t(1 − a/2; ν)·sd*(θ*) with ν = 1/(1/(B−1) + 1/(N−k)) for the Monte-Carlo
   error of sd* (see :meth:`BootstrapTester.critical_value`); ``interval="percentile"`` uses the
-  percentile interval
-  at that level, which needs B ≥ 2/a replicates (with the Bonferroni level a = alpha/m that is
-  thousands).  The *reported* intervals are always the percentile intervals at level alpha.
-* Percentiles use ``np.quantile(..., method=quantile_method)``, default ``"linear"`` (type 7).
+  percentile interval at that level, which needs B ≥ 2/a replicates (with the Bonferroni level
+  a = alpha/m that is thousands).  The *reported* intervals are always the percentile intervals at
+  level alpha.
+* Percentiles use ``np.quantile(..., method=quantile_method)``, default ``"weibull"`` (the
+  (B+1)p-th order statistic).
 
 Options
 -------
+noise_regressors : {"linearized", "fixed", "refit"}, default "linearized"
 interval : {"normal", "percentile"}, default "normal"
-quantile_method : str, default "linear"
+quantile_method : str, default "weibull"
     Any ``numpy.quantile`` method.
 residual_scale : {"rescaled", "centered", "raw"}, default "rescaled"
 block_rows : int, default 0 (automatic)
     Rows per block of the replicate product.
-correction, removal, preselect, min_rows_per_term, max_iter, tol, residuals
-    As for the t test (:mod:`narmax.selection.ttest`).
+correction, removal, reentry, preselect, min_rows_per_term, preselect_criterion, step_tol
+    As for the t test (:mod:`narmax.selection.ttest`; ``removal`` defaults to ``"all"``).
+max_iter, tol, residuals, estimator
+    Estimation options.
 """
 
 from __future__ import annotations
@@ -46,20 +54,28 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import stats
 
 from ..data import Record
 from ..errors import NarmaxError, ParameterError
+from ..estimation import SubModelFit, SubsetFitter
+from ..estimation.statistics import t_critical
 from ..parallel import as_seed_sequence, worker_count
+from ..recursion import _compile_feedback, _recurse
 from ..regressors import Design, _term_column, record_signals
 from ..terms import Term
-from ._fitter import PemFit, SubsetFit, SubsetFitter
-from ._pem import cached_els_factor
-from .base import SelectionResult, register_method
-from .elimination import OptionParser, Significance, per_term_level
-from .strategy import run_backward
+from .elimination import Significance, run_backward
+from .options import OptionParser, per_term_level
+from .registry import register_method
+from .results import SelectionResult
 
-__all__ = ["BootstrapTester", "as_seed_sequence", "min_replicates", "bootstrap_replicates"]
+__all__ = [
+    "BootstrapTester",
+    "as_seed_sequence",
+    "min_replicates",
+    "bootstrap_replicates",
+    "bootstrap_method",
+    "frols_bootstrap_method",
+]
 
 _QUANTILE_METHODS = (
     "linear",
@@ -93,18 +109,27 @@ class BootstrapTester:
     Parameters
     ----------
     fitter : SubsetFitter
+        The fitter of the design.
     n_bootstrap : int
         Replicates B.
     seed : int, SeedSequence or None
+        Seed of the resampling indices.
     level : float
         Per-term level of the decision.
     alpha : float
         Level of the reported percentile intervals.
-    interval : {"normal", "percentile"}
-    quantile_method : str
-    residual_scale : {"rescaled", "centered", "raw"}
-    block_rows : int
+    interval : {"normal", "percentile"}, default "normal"
+        Decision by bootstrap standard error or by percentile interval.
+    quantile_method : str, default "weibull"
+        ``numpy.quantile`` method of the percentiles.
+    residual_scale : {"rescaled", "centered", "raw"}, default "rescaled"
+        What is resampled.
+    block_rows : int, default 0
         Rows per block (0 = automatic).
+    noise_regressors : {"linearized", "fixed", "refit"}, default "linearized"
+        How the replicates treat the noise regressors.
+    els_options : dict, optional
+        ``max_iter`` / ``tol`` of the ``refit`` replicates.
     """
 
     name = "bootstrap"
@@ -173,15 +198,15 @@ class BootstrapTester:
         inflate the false-inclusion rate by up to 2× (measured).
         """
         nu = 1.0 / (1.0 / max(self.n_bootstrap - 1, 1) + 1.0 / max(dof, 1))
-        return float(stats.t.isf(self.level / 2.0, nu))
+        return t_critical(self.level, nu)
 
-    def resampling_residuals(self, fit: SubsetFit) -> np.ndarray:
-        """Residuals to resample: the fit's LS residuals, centred and rescaled as configured.
+    def resampling_residuals(self, fit: SubModelFit) -> np.ndarray:
+        """Residuals to resample: the fit's resampling population, centred and rescaled as configured.
 
-        A prediction-error fit resamples its prediction errors on the rows of its criterion
-        (:meth:`~narmax.selection._fitter.PemFit.resampling_population`).
+        That is the least-squares residuals of an ELS fit, the prediction errors on the criterion's
+        rows of a prediction-error fit (``resampling_population()``).
         """
-        e = fit.resampling_population() if isinstance(fit, PemFit) else fit.residuals
+        e = fit.resampling_population()
         if self.residual_scale == "raw":
             return e
         e = e - e.mean()
@@ -190,7 +215,7 @@ class BootstrapTester:
             e = e * math.sqrt(n / max(n - fit.k, 1))
         return e
 
-    def replicates(self, fit: SubsetFit, precise: bool = True) -> np.ndarray:
+    def replicates(self, fit: SubModelFit, precise: bool = True) -> np.ndarray:
         """Bootstrap estimates Θ* (k × B) of the sub-model ``fit``.
 
         ``precise=False`` (screening a loosely converged fit) uses fixed noise regressors even
@@ -202,19 +227,13 @@ class BootstrapTester:
         e = self.resampling_residuals(fit)
         if self.noise_regressors == "refit":
             return self._refit_replicates(fit, e)
-        qtf = self.fitter.resampled_product(fit, e, self.idx_blocks, self.block_rows, self.workers)
-        m = (
-            cached_els_factor(self.fitter, fit)
-            if (self.noise_regressors == "linearized" and precise)
-            else None
+        dev = fit.replicate_deviations(
+            self.fitter, e, self.idx_blocks, self.block_rows, self.workers,
+            linearized=self.noise_regressors == "linearized" and precise,
         )
-        if m is None:
-            return fit.theta[:, None] + self.fitter.deviations(fit, qtf)
-        dev = np.empty_like(qtf)
-        dev[fit.pa] = np.linalg.solve(m, qtf)
         return fit.theta[:, None] + dev
 
-    def __call__(self, fit: SubsetFit, precise: bool = True) -> Significance:
+    def __call__(self, fit: SubModelFit, precise: bool = True) -> Significance:
         ts = self.replicates(fit, precise)
         k = fit.k
         if k == 0:
@@ -249,9 +268,10 @@ class BootstrapTester:
             ci_high=hi,
             distance=distance,
             extra={"boot_z": zval, "asl": asl, "boot_mean": ts.mean(axis=1)},
+            interval="bootstrap_percentile",
         )
 
-    def _refit_replicates(self, fit: SubsetFit, e: np.ndarray) -> np.ndarray:
+    def _refit_replicates(self, fit: SubModelFit, e: np.ndarray) -> np.ndarray:
         """Model-based replicates: simulate the fitted model driven by resampled residuals, re-run ELS.
 
         Every replicate has its own output (hence its own z- and e-regressors), so nothing is
@@ -280,6 +300,7 @@ class BootstrapTester:
         return out
 
     def info(self) -> dict:
+        """Method-specific entries of the result's info."""
         return {
             "n_bootstrap": self.n_bootstrap,
             "interval": self.interval,
@@ -292,7 +313,7 @@ class BootstrapTester:
 
 
 def bootstrap_replicates(
-    fitter: SubsetFitter, fit: SubsetFit, residuals: np.ndarray, idx: np.ndarray
+    fitter: SubsetFitter, fit: SubModelFit, residuals: np.ndarray, idx: np.ndarray
 ) -> np.ndarray:
     """Θ* for explicit resampled-residual indices ``idx`` (N × B) — the vectorised kernel, for tests.
 
@@ -300,7 +321,7 @@ def bootstrap_replicates(
     ----------
     fitter : SubsetFitter
         The fitter of the design.
-    fit : SubsetFit
+    fit : SubsetFit or PemFit
         The sub-model.
     residuals : ndarray, shape (N,)
         Residuals to resample.
@@ -311,7 +332,7 @@ def bootstrap_replicates(
     -------
     ndarray, shape (k, B)
     """
-    return fit.theta[:, None] + fitter.deviations(fit, fitter.resampled_product(fit, residuals, idx))
+    return fit.theta[:, None] + fit.replicate_deviations(fitter, residuals, idx)
 
 
 def _simulate_with_innovations(terms, theta, record: Record, start: int, innov: np.ndarray) -> np.ndarray:
@@ -319,7 +340,6 @@ def _simulate_with_innovations(terms, theta, record: Record, start: int, innov: 
 
     Samples before ``start`` are the measured outputs (initial conditions); e is zero there.
     """
-    from ..recursion import _compile_feedback, _recurse
 
     n = record.n_samples
     e_full = np.zeros(n)
@@ -376,9 +396,22 @@ def _bootstrap_factory(opts: OptionParser, alpha: float, n_bootstrap: int, seed)
 
 @register_method("bootstrap")
 def bootstrap_method(
-    design: Design, *, alpha: float, n_bootstrap: int, seed, forced, **options
+    design: Design, *, alpha: float, n_bootstrap: int, seed, forced, cache=None, **options
 ) -> SelectionResult:
     """Bootstrap backward elimination (see the module docstring for the options)."""
     opts = OptionParser("bootstrap", options)
     make = _bootstrap_factory(opts, alpha, n_bootstrap, seed)
-    return run_backward("bootstrap", design, opts, make, alpha=alpha, forced=forced, seed=seed)
+    return run_backward("bootstrap", design, opts, make, alpha=alpha, forced=forced, seed=seed, cache=cache)
+
+
+@register_method("frols+bootstrap")
+def frols_bootstrap_method(
+    design: Design, *, alpha: float, n_bootstrap: int, seed, forced, cache=None, **options
+) -> SelectionResult:
+    """FROLS pre-selection, then bootstrap backward elimination (options of ``bootstrap``)."""
+    opts = OptionParser("frols+bootstrap", options)
+    make = _bootstrap_factory(opts, alpha, n_bootstrap, seed)
+    return run_backward(
+        "frols+bootstrap", design, opts, make, alpha=alpha, forced=forced, seed=seed, cache=cache,
+        preselect_default="always",
+    )

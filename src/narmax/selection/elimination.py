@@ -1,4 +1,4 @@
-"""Shared backward-elimination driver of the t-test and bootstrap methods (paper Sec. VI).
+"""Backward elimination (paper Sec. VI): the driver shared by the t-test and bootstrap methods.
 
 "Parameters of an overparameterised model were estimated and their significance tested …
 if the structure detection method indicated that the parameter(s) cannot be distinguished from
@@ -6,19 +6,17 @@ zero, it/they were removed from the model.  Next, the reduced model parameters a
 updated and tested again until convergence."
 
 The driver is method-agnostic: a *tester* turns a fitted sub-model into per-term significance
-decisions; the driver removes the least significant insignificant term (``removal="least"``,
-default) or every insignificant term (``removal="all"``), re-estimates the reduced model by ELS
-warm-started from the previous step's prediction errors, and repeats until every remaining term
-is significant.  Every step is recorded in the history.
+decisions (:class:`Significance`); :func:`backward_elimination` removes every insignificant term
+(``removal="all"``, default) or only the least significant one (``removal="least"``), re-estimates
+the reduced model warm-started from the previous step, offers removed terms re-entry, and repeats
+until every remaining term is significant.  Every step is recorded as a
+:class:`~narmax.selection.results.HistoryStep`.
 
-Significance levels (``correction``)
-------------------------------------
-With ``correction="bonferroni"`` (default) every test runs at the per-term level
-``alpha / m`` where ``m`` is the number of candidate terms that were open to selection (the
-non-forced candidates of the full set, also when a pre-selection shrinks it), so ``alpha`` bounds
-the probability of keeping *any* spurious term.  ``correction="none"`` tests every term at
-``alpha``, as the paper does; with many candidates that keeps spurious terms in most
-realisations (measured in ``docs/selection.md``).
+:func:`run_backward` is the whole pipeline of such a method: parse the shared options, decide
+whether the full candidate set can be fitted reliably (else pre-select with the forward algorithm,
+:func:`narmax.selection.forward.frols_preselect`), eliminate, fall back when everything was removed,
+and build the result.  Sub-model fits are :class:`~narmax.estimation.SubsetFit` or
+:class:`~narmax.estimation.PemFit`; the driver only uses their common interface.
 """
 
 from __future__ import annotations
@@ -31,26 +29,26 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
-from ..errors import ParameterError
+from ..errors import ParameterError, RankDeficientError
+from ..estimation import ConvergenceWarning, SubModelFit, SubsetFitter
 from ..regressors import Design
-from ._fitter import ESTIMATORS, PemFit, SubsetFit, SubsetFitter
-from .base import SelectionResult
+from .forward import frols_preselect
+from .options import CORRECTIONS, OptionParser
+from .results import HistoryStep, SelectionInfo, SelectionResult, SelectionWarning
 
 __all__ = [
     "Significance",
     "EliminationOutcome",
     "backward_elimination",
-    "per_term_level",
-    "OptionParser",
-    "SelectionWarning",
+    "run_backward",
+    "TesterFactory",
     "needs_preselection",
     "finish_result",
+    "fallback_model",
     "constant_column",
+    "step_tolerance",
+    "DECISION_MARGIN",
 ]
-
-
-class SelectionWarning(UserWarning):
-    """Structure detection did something the caller should know about (pre-selection, empty model …)."""
 
 
 @dataclass
@@ -74,6 +72,8 @@ class Significance:
         precise enough for the decision.
     extra : dict of str to ndarray
         Further per-term statistics for the result.
+    interval : {"t", "bootstrap_percentile"}
+        Kind of the reported intervals.
     """
 
     order: np.ndarray
@@ -85,107 +85,42 @@ class Significance:
     ci_high: np.ndarray
     distance: np.ndarray
     extra: dict[str, np.ndarray] = field(default_factory=dict)
+    interval: str = "t"
 
 
 Tester = Callable[..., Significance]
 """``tester(fit, precise=True) -> Significance``; ``precise=False`` allows cheaper screening statistics."""
 
+TesterFactory = Callable[[SubsetFitter, int, str], Any]
+"""``make_tester(fitter, m, correction) -> tester`` (``m``: candidates open to selection)."""
+
 
 @dataclass
 class EliminationOutcome:
-    """Result of :func:`backward_elimination`."""
+    """Result of :func:`backward_elimination`.
 
-    fit: SubsetFit
+    Attributes
+    ----------
+    fit : SubsetFit or PemFit
+        The final fit (converged to ``tol``).
+    significance : Significance
+        Its test.
+    history : list of HistoryStep
+        The steps taken.
+    els_iterations : int
+        ELS refits over all steps.
+    steps : int
+        Removal and re-entry steps.
+    emptied : bool
+        Elimination removed every term.
+    """
+
+    fit: SubModelFit
     significance: Significance
-    history: list[dict[str, Any]]
+    history: list[HistoryStep]
     els_iterations: int
     steps: int
     emptied: bool
-
-
-def per_term_level(alpha: float, correction: str, m: int) -> float:
-    """Per-term significance level for ``m`` tested candidates.
-
-    Parameters
-    ----------
-    alpha : float
-        Family-wise (``bonferroni``) or per-term (``none``) level.
-    correction : {"bonferroni", "none"}
-        Multiplicity correction.
-    m : int
-        Number of candidate terms open to selection.
-
-    Returns
-    -------
-    float
-    """
-    if correction == "none":
-        return alpha
-    if correction == "bonferroni":
-        return alpha / max(int(m), 1)
-    raise ParameterError(f"correction must be 'bonferroni' or 'none'; got {correction!r}")
-
-
-class OptionParser:
-    """Pop typed method options with defaults; complain about unknown ones in one line."""
-
-    def __init__(self, method: str, options: dict[str, Any]) -> None:
-        self.method = method
-        self.options = dict(options)
-        self.known: list[str] = []
-
-    def get(
-        self, name: str, default: Any, *, choices: Sequence[Any] | None = None, kind: type | None = None
-    ) -> Any:
-        """Return option ``name`` (or ``default``), checking membership in ``choices`` / type ``kind``."""
-        self.known.append(name)
-        value = self.options.pop(name, default)
-        if choices is not None and value not in choices:
-            opts = ", ".join(repr(c) for c in choices)
-            raise ParameterError(
-                f"option {name!r} of method {self.method!r} must be one of {opts}; got {value!r}"
-            )
-        if kind is int:
-            if isinstance(value, bool) or not isinstance(value, int | np.integer):
-                raise ParameterError(
-                    f"option {name!r} of method {self.method!r} must be an integer; got {value!r}"
-                )
-            value = int(value)
-        elif kind is float:
-            try:
-                value = float(value)
-            except (TypeError, ValueError):
-                raise ParameterError(
-                    f"option {name!r} of method {self.method!r} must be a number; got {value!r}"
-                ) from None
-            if not np.isfinite(value):
-                raise ParameterError(
-                    f"option {name!r} of method {self.method!r} must be finite; got {value!r}"
-                )
-        return value
-
-    def els(self) -> dict[str, Any]:
-        """ELS options shared by every method: ``max_iter``, ``tol``, ``residuals``, ``estimator``."""
-        max_iter = self.get("max_iter", 50, kind=int)
-        tol = self.get("tol", 1e-6, kind=float)
-        if max_iter < 1:
-            raise ParameterError(f"max_iter must be >= 1, got {max_iter}")
-        if not tol > 0:
-            raise ParameterError(f"tol must be > 0, got {tol}")
-        residuals = self.get("residuals", "regression", choices=("regression", "recursive"))
-        estimator = self.get("estimator", "auto", choices=ESTIMATORS)
-        return {"max_iter": max_iter, "tol": tol, "residuals": residuals, "estimator": estimator}
-
-    def fitter(self, design: Design, els_kw: dict[str, Any]) -> SubsetFitter:
-        """The :class:`SubsetFitter` of the design; pops ``residuals`` and ``estimator`` from ``els_kw``."""
-        return SubsetFitter(design, els_kw.pop("residuals"), estimator=els_kw.pop("estimator"))
-
-    def finish(self) -> None:
-        """Raise on options nobody asked for."""
-        if self.options:
-            unknown = ", ".join(sorted(self.options))
-            known = ", ".join(sorted(set(self.known)))
-            raise ParameterError(f"unknown option(s) for method {self.method!r}: {unknown} (known: {known})")
 
 
 def constant_column(design: Design) -> int | None:
@@ -243,7 +178,7 @@ def backward_elimination(
     reentry: str = "final",
     level: float = 0.05,
 ) -> EliminationOutcome:
-    """Backward elimination: fit, test, remove, re-estimate (warm-started ELS), until nothing goes.
+    """Backward elimination: fit, test, remove, re-estimate (warm-started), until nothing goes.
 
     Parameters
     ----------
@@ -255,10 +190,10 @@ def backward_elimination(
         ``tester(fit) -> Significance``.
     forced : sequence of int
         Columns never removed.
-    removal : {"least", "all"}
-        Remove only the least significant insignificant term per step, or all of them.
+    removal : {"all", "least"}
+        Remove every insignificant term per step, or only the least significant one.
     els_options : dict
-        ``max_iter``, ``tol`` (and ``warn``) of the ELS fits; the final model and every
+        ``max_iter``, ``tol`` (and ``warn``) of the fits; the final model and every
         decision near the boundary use ``tol``.
     step_tol : float, optional
         Looser ELS tolerance of the intermediate steps (default :func:`step_tolerance`).
@@ -287,9 +222,9 @@ def backward_elimination(
     tol = float(els_options.get("tol", 1e-6))
     loose_tol = step_tolerance(fitter.n) if step_tol is None else float(step_tol)
     loose = dict(els_options, tol=max(tol, loose_tol))
-    history: list[dict[str, Any]] = []
+    history: list[HistoryStep] = []
     eps = initial_errors
-    prev: SubsetFit | None = None
+    prev: SubModelFit | None = None
     total_iter = 0
     step = 0
     emptied = False
@@ -301,12 +236,7 @@ def backward_elimination(
             return np.array([cand[np.argmin(sig.order[cand])]])
         return cand[np.argsort(sig.order[cand])]
 
-    def fit_is_precise(fit: SubsetFit) -> bool:
-        if isinstance(fit, PemFit):
-            return True  # Gauss–Newton runs to its own convergence test at every step
-        return bool(fit.changes) and fit.changes[-1] < tol
-
-    def removable(fit: SubsetFit, sig: Significance) -> np.ndarray:
+    def removable(fit: SubModelFit, sig: Significance) -> np.ndarray:
         free = np.array([int(c) not in forced_set for c in fit.cols], dtype=bool)
         return np.flatnonzero(free & ~sig.significant)
 
@@ -314,14 +244,12 @@ def backward_elimination(
     visited: set[frozenset[int]] = set()
     n_reentries = 0
 
-    def try_reentry(fit: SubsetFit, eps_now: np.ndarray | None):
+    def try_reentry(fit: SubModelFit, eps_now: np.ndarray | None):
         """The removed term with the largest partial F, added if it passes the method's test."""
         outside = [c for c in pool if c not in set(active)]
         if not outside or n_reentries >= len(pool):
             return None
-        covered = isinstance(fit, PemFit) or set(outside) <= set(fit.t_cols.tolist())
-        probe = fit if covered else fitter.ls(fit.cols, fit.eps_in, outside)
-        fvals, dof = fitter.partial_f(probe, outside)
+        fvals, dof = fit.partial_f(fitter, outside)
         for i in np.argsort(-np.nan_to_num(fvals, nan=-1.0)):
             if not np.isfinite(fvals[i]) or stats.f.sf(fvals[i], 1, dof) >= level:
                 return None
@@ -329,9 +257,9 @@ def backward_elimination(
             trial = sorted([*active, j])
             if frozenset(trial) in visited:
                 continue
-            # a prediction-error fit starts from the current estimate (the new term at zero)
-            warm = fit if isinstance(fit, PemFit) else None
-            fit_aug = fitter.els(trial, initial_errors=eps_now, start=warm, **els_options)
+            fit_aug = fitter.els(
+                trial, initial_errors=eps_now, start=fit.start_for_added_terms(), **els_options
+            )
             sig_aug = tester(fit_aug)
             pos = int(np.flatnonzero(fit_aug.cols == j)[0])
             return (fit_aug, sig_aug, j, pos) if sig_aug.significant[pos] else None
@@ -342,7 +270,7 @@ def backward_elimination(
         total_iter += fit.iterations
         eps = fit.prediction_errors
         has_noise = bool(fitter.noise_mask[fit.cols].any()) if fit.k else False
-        loose_fit = has_noise and not fit_is_precise(fit)
+        loose_fit = has_noise and not fit.is_precise(tol)
         # a loosely converged fit is screened with the cheap fixed-regressor statistics; every
         # decision that is kept is re-taken below on a precise fit with the full statistics
         sig = tester(fit, precise=not loose_fit)
@@ -368,16 +296,15 @@ def backward_elimination(
                 n_reentries += 1
                 active = [int(c) for c in fit_aug.cols]
                 history.append(
-                    {
-                        "step": step,
-                        "action": "add",
-                        "removed": [],
-                        "added": [names[j]],
-                        "statistic": float(sig_aug.statistic[pos]),
-                        "statistic_name": sig_aug.statistic_name,
-                        "n_terms": len(active),
-                        "els_iterations": int(fit_aug.iterations),
-                    }
+                    HistoryStep(
+                        step=step,
+                        action="add",
+                        added=[names[j]],
+                        statistic=float(sig_aug.statistic[pos]),
+                        statistic_name=sig_aug.statistic_name,
+                        n_terms=len(active),
+                        els_iterations=int(fit_aug.iterations),
+                    )
                 )
                 eps = fit_aug.prediction_errors
                 prev = fit_aug
@@ -389,16 +316,15 @@ def backward_elimination(
         removed = [int(cols[i]) for i in drop]
         keep = [int(c) for c in cols if int(c) not in removed]
         history.append(
-            {
-                "step": step,
-                "action": "remove",
-                "removed": [names[c] for c in removed],
-                "added": [],
-                "statistic": [float(sig.statistic[i]) for i in drop],
-                "statistic_name": sig.statistic_name,
-                "n_terms": len(keep),
-                "els_iterations": int(fit.iterations),
-            }
+            HistoryStep(
+                step=step,
+                action="remove",
+                removed=[names[c] for c in removed],
+                statistic=[float(sig.statistic[i]) for i in drop],
+                statistic_name=sig.statistic_name,
+                n_terms=len(keep),
+                els_iterations=int(fit.iterations),
+            )
         )
         active = keep
         prev = fit
@@ -411,25 +337,187 @@ def backward_elimination(
     return EliminationOutcome(fit, sig, history, total_iter, step, emptied)
 
 
+def run_backward(
+    method: str,
+    design: Design,
+    opts: OptionParser,
+    make_tester: TesterFactory,
+    *,
+    alpha: float,
+    forced: list[int],
+    seed: Any,
+    cache: Any = None,
+    preselect_default: str = "auto",
+) -> SelectionResult:
+    """Run the backward-elimination pipeline for one method.
+
+    1. Parse the shared options (``correction``, ``removal``, ``reentry``, ``preselect``,
+       ``min_rows_per_term``, ``preselect_criterion``, ``step_tol``, estimation options); the
+       method's own options must be read by ``make_tester``.
+    2. Decide whether the full candidate set can be fitted reliably; if not (``preselect="auto"``:
+       fewer than ``min_rows_per_term`` rows per candidate, rank-deficient regressors, or a
+       rank-deficient full fit), warn and pre-select with FROLS.
+    3. Backward elimination (:func:`backward_elimination`).
+    4. Fallback when everything was removed (constant-only model, with a warning), and the result.
+
+    Parameters
+    ----------
+    method : str
+        Name recorded in the result.
+    design : Design
+        Candidate terms and data.
+    opts : OptionParser
+        Method options.
+    make_tester : callable
+        ``make_tester(fitter, m, correction) -> tester``; ``m`` is the number of candidates open to
+        selection.  The tester may carry an ``info()`` method whose dict goes into ``info.details``.
+    alpha : float
+        Significance level.
+    forced : list of int
+        Columns always kept.
+    seed : any
+        Recorded in the result.
+    cache : FitCache, optional
+        Cold fits shared with other calls.
+    preselect_default : {"auto", "always", "never"}
+        Default of the ``preselect`` option (``"always"`` for the ``frols+…`` methods).
+
+    Returns
+    -------
+    SelectionResult
+    """
+    correction = opts.get("correction", "bonferroni", choices=CORRECTIONS)
+    removal = opts.get("removal", "all", choices=("all", "least"))
+    reentry = opts.get("reentry", "final", choices=("final", "step", "never"))
+    preselect = opts.get("preselect", preselect_default, choices=("auto", "always", "never"))
+    min_rows = opts.get("min_rows_per_term", 10.0, kind=float)
+    pre_criterion = opts.get("preselect_criterion", "bic", choices=("bic", "aic", "ftest", "err"))
+    pre_max = opts.get("preselect_max_terms", None)
+    step_tol = opts.get("step_tol", None)
+    if step_tol is not None:
+        step_tol = float(step_tol)
+    els_kw = opts.els()
+    fitter = opts.fitter(design, els_kw, cache)
+    m = design.p - len(forced)
+    tester = make_tester(fitter, m, correction)
+    opts.finish()
+    step_kw = dict(els_kw, warn=False)
+    warn_list: list[str] = []
+    history: list[HistoryStep] = []
+    reason = needs_preselection(fitter, min_rows) if preselect == "auto" else None
+    start = list(range(design.p))
+    preselected: list[int] | None = None
+
+    def do_preselect(why: str | None) -> list[int]:
+        if why is not None:
+            msg = (
+                f"{method}: {why}; the full model cannot be fitted reliably, "
+                "so FROLS pre-selects the candidates"
+            )
+            warnings.warn(msg, SelectionWarning, stacklevel=4)
+            warn_list.append(msg)
+        pre = frols_preselect(
+            fitter,
+            forced,
+            criterion=pre_criterion,
+            max_terms=pre_max,
+            min_rows_per_term=min_rows,
+            els_options=els_kw,
+        )
+        history.append(
+            HistoryStep(
+                step=0,
+                action="preselect",
+                added=[fitter.names[c] for c in pre],
+                statistic=None,
+                statistic_name=f"frols_{pre_criterion}",
+                n_terms=len(pre),
+                els_iterations=0,
+            )
+        )
+        return pre
+
+    if preselect == "always" or reason is not None:
+        preselected = do_preselect(reason)
+        start = preselected
+    elimination = dict(
+        tester=tester, forced=forced, removal=removal, els_options=step_kw, step_tol=step_tol, reentry=reentry,
+        level=tester.level,
+    )
+    try:
+        outcome = backward_elimination(fitter, start, **elimination)
+    except RankDeficientError as exc:
+        if preselect != "auto" or preselected is not None:
+            raise
+        preselected = do_preselect(f"the full model is rank deficient ({exc})")
+        outcome = backward_elimination(fitter, preselected, **elimination)
+    history.extend(outcome.history)
+    fit = outcome.fit
+    if outcome.emptied:
+        final_cols = fallback_model(fitter, forced, method, warn_list)
+        fit = fitter.els(final_cols, initial_errors=None, **els_kw)
+        sig = tester(fit)
+    else:
+        sig = outcome.significance
+        if not fit.converged:
+            n_it = len(fit.changes)
+            why = f"stalled after {n_it}" if n_it < els_kw["max_iter"] else f"did not converge in {n_it}"
+            warnings.warn(
+                f"{method}: extended least squares of the final model {why} "
+                f"iterations (last relative residual change {fit.changes[-1]:.2e} >= tol {els_kw['tol']:g})",
+                ConvergenceWarning,
+                stacklevel=4,
+            )
+    details: dict[str, Any] = {
+        "correction": correction,
+        "per_term_alpha": getattr(tester, "level", alpha),
+        "n_tested": m,
+        "removal": removal,
+        "reentry": reentry,
+        "preselected": None if preselected is None else [fitter.names[c] for c in preselected],
+        "els_iterations_total": int(outcome.els_iterations),
+        "steps": outcome.steps,
+        "seed": seed if isinstance(seed, int | None) else str(seed),
+    }
+    details.update(tester.info() if hasattr(tester, "info") else {})
+    info = SelectionInfo(alpha=alpha, warnings=warn_list, details=details)
+    return finish_result(method, fitter, fit, sig, history, info)
+
+
 def finish_result(
     method: str,
     fitter: SubsetFitter,
-    fit: SubsetFit,
+    fit: SubModelFit,
     sig: Significance,
-    history: list[dict[str, Any]],
-    info: dict[str, Any],
+    history: list[HistoryStep],
+    info: SelectionInfo,
 ) -> SelectionResult:
-    """Build the :class:`SelectionResult` (terms in candidate order) from a final sub-model fit."""
+    """Build the :class:`SelectionResult` (terms in candidate order) from a final sub-model fit.
+
+    The typed fields of ``info`` that describe the final estimate (``method``, ``estimator``,
+    ``els_iterations``, ``pem_iterations``, ``els_converged``) are filled in here from it.
+    """
     order = np.argsort(fit.cols, kind="stable")
     if np.any(order != np.arange(order.size)):
         raise AssertionError("sub-model columns must be sorted")  # the driver keeps them sorted
-    els = fitter.to_els_result(fit)
-    stats = {"order": sig.order, **sig.extra}
-    info = dict(info)
-    info.setdefault("els_iterations", int(fit.iterations))
-    info.setdefault("els_converged", bool(fit.converged))
+    stats_ = {"order": sig.order, **sig.extra}
+    result = fit.to_result(fitter)
+    info.method = method
+    info.estimator = result.estimator
+    info.els_iterations = int(result.iterations)
+    info.pem_iterations = int(result.pem_iterations)
+    info.els_converged = bool(result.converged)
     return SelectionResult(
-        method, fit.cols.copy(), els, sig.std_errors, sig.ci_low, sig.ci_high, history, info, stats
+        method,
+        fit.cols.copy(),
+        result,
+        sig.std_errors,
+        sig.ci_low,
+        sig.ci_high,
+        history,
+        info,
+        stats_,
+        sig.interval,
     )
 
 

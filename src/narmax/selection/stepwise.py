@@ -14,7 +14,8 @@ threshold).  With ``correction="bonferroni"`` (default) both levels are divided 
 candidates open to selection, as for the other methods.
 
 All RSS differences come from the compressed representation of
-:class:`~narmax.selection._fitter.SubsetFitter` (exact inner products, tiny matrices).
+:class:`~narmax.estimation.SubsetFitter` (exact inner products, tiny matrices); with a
+prediction-error fit, F_in is its score test.
 
 Noise terms
 -----------
@@ -28,7 +29,7 @@ Cycling guard
 -------------
 Every model visited is remembered; if a change would return to a model seen before — a term
 entering and leaving over and over — the procedure stops at the current model with a
-:class:`~narmax.selection.elimination.SelectionWarning` naming the term.  ``max_steps`` (default
+:class:`~narmax.selection.SelectionWarning` naming the term.  ``max_steps`` (default
 ``4 × candidates``) bounds the number of changes as a last resort.
 
 Options
@@ -36,8 +37,8 @@ Options
 alpha_in, alpha_out : float, default ``alpha``
 correction : {"bonferroni", "none"}, default "bonferroni"
 max_steps : int, optional
-max_iter, tol, residuals
-    ELS options.
+max_iter, tol, residuals, estimator
+    Estimation options.
 """
 
 from __future__ import annotations
@@ -49,18 +50,12 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
-from ..estimation import check_alpha
+from ..estimation import SubModelFit, SubsetFitter, check_alpha
 from ..regressors import Design
-from ._fitter import PemFit, SubsetFit, SubsetFitter
-from .base import SelectionResult, register_method
-from .elimination import (
-    OptionParser,
-    SelectionWarning,
-    fallback_model,
-    finish_result,
-    per_term_level,
-    step_tolerance,
-)
+from .elimination import fallback_model, finish_result, step_tolerance
+from .options import CORRECTIONS, OptionParser, per_term_level
+from .registry import register_method
+from .results import HistoryStep, SelectionInfo, SelectionResult, SelectionWarning
 from .ttest import t_test_significance
 
 __all__ = ["stepwise_method", "f_thresholds"]
@@ -116,7 +111,7 @@ class _State:
         self.precise = False
         self.all = list(range(fitter.design.p))
         self.eps: np.ndarray | None = None
-        self.fit: SubsetFit | None = None
+        self.fit: SubModelFit | None = None
         self.iterations = 0
         self.model: list[int] = []
         self.set_model([])
@@ -124,17 +119,13 @@ class _State:
     def set_model(self, model: list[int], precise: bool = False) -> None:
         self.model = sorted(int(c) for c in model)
         others = [c for c in self.all if c not in set(self.model)]
-        start = self.fit if self.fit is not None and self.fit.t_cols is not None else None
+        start = self.fit
         if self.precise or precise:
             # converge the model alone, then compress the candidates once with its final errors
+            # (a prediction-error fit's F_in are score tests on the fit itself)
             fit = self.fitter.els(self.model, initial_errors=self.eps, start=start, **self.full)
             self.iterations += fit.iterations
-            if isinstance(fit, PemFit):
-                pass  # F_in comes from score tests on the fit itself
-            elif others and fit.eps_in is not None:
-                fit = self.fitter.ls(self.model, fit.eps_in, others)
-            elif others:
-                fit = self.fitter.els(self.model, extra=others, **self.full)
+            fit = fit.with_candidates(self.fitter, others)
         else:
             # a prediction-error fit is not capped (two Gauss–Newton steps can leave it tens of SE
             # off) but converged to a screening tolerance in standard errors
@@ -149,7 +140,7 @@ class _State:
         out = np.full(len(self.all), np.nan)
         others = [c for c in self.all if c not in set(self.model)]
         if others:
-            vals, _ = self.fitter.partial_f(self.fit, others)
+            vals, _ = self.fit.partial_f(self.fitter, others)
             out[others] = vals
         return out
 
@@ -165,13 +156,13 @@ class _State:
 
 @register_method("stepwise")
 def stepwise_method(
-    design: Design, *, alpha: float, n_bootstrap: int, seed, forced, **options
+    design: Design, *, alpha: float, n_bootstrap: int, seed, forced, cache=None, **options
 ) -> SelectionResult:
     """Stepwise regression (see the module docstring for the options)."""
     opts = OptionParser("stepwise", options)
     a_in = check_alpha(opts.get("alpha_in", alpha), "alpha_in")
     a_out = check_alpha(opts.get("alpha_out", alpha), "alpha_out")
-    correction = opts.get("correction", "bonferroni", choices=("bonferroni", "none"))
+    correction = opts.get("correction", "bonferroni", choices=CORRECTIONS)
     max_steps = opts.get("max_steps", None)
     els_kw = opts.els()
     opts.finish()
@@ -184,7 +175,7 @@ def stepwise_method(
         warnings.warn(msg, SelectionWarning, stacklevel=3)
         warn_list.append(msg)
         a_out = a_in
-    fitter = opts.fitter(design, els_kw)
+    fitter = opts.fitter(design, els_kw, cache)
     n = fitter.n
     m = design.p - len(forced)
     lin = per_term_level(a_in, correction, m)
@@ -201,21 +192,20 @@ def stepwise_method(
     state = _State(fitter, loose, dict(els_kw, warn=False))
     forced_set = {int(f) for f in forced}
     names = fitter.names
-    history: list[dict[str, Any]] = []
+    history: list[HistoryStep] = []
     # step 1: forced terms
     if forced_set:
         state.set_model(sorted(forced_set))
         history.append(
-            {
-                "step": 1,
-                "action": "force",
-                "removed": [],
-                "added": [names[c] for c in sorted(forced_set)],
-                "statistic": None,
-                "statistic_name": "F",
-                "n_terms": len(forced_set),
-                "els_iterations": state.iterations,
-            }
+            HistoryStep(
+                step=1,
+                action="force",
+                added=[names[c] for c in sorted(forced_set)],
+                statistic=None,
+                statistic_name="F",
+                n_terms=len(forced_set),
+                els_iterations=state.iterations,
+            )
         )
     seen = {frozenset(state.model)}
     moves: dict[int, int] = {}
@@ -224,17 +214,17 @@ def stepwise_method(
 
     def record(action: str, col: int, fval: float, thresh: float) -> None:
         history.append(
-            {
-                "step": len(history) + 1,
-                "action": action,
-                "removed": [names[col]] if action == "remove" else [],
-                "added": [names[col]] if action == "add" else [],
-                "statistic": float(fval),
-                "statistic_name": "F_in" if action == "add" else "F_out",
-                "threshold": float(thresh),
-                "n_terms": len(state.model),
-                "els_iterations": state.iterations,
-            }
+            HistoryStep(
+                step=len(history) + 1,
+                action=action,
+                removed=[names[col]] if action == "remove" else [],
+                added=[names[col]] if action == "add" else [],
+                statistic=float(fval),
+                statistic_name="F_in" if action == "add" else "F_out",
+                threshold=float(thresh),
+                n_terms=len(state.model),
+                els_iterations=state.iterations,
+            )
         )
 
     cycling = False
@@ -311,19 +301,19 @@ def stepwise_method(
     sig = t_test_significance(fit, lout, alpha)
     final_fout = state.f_out(n) if cols == state.model else np.full(len(cols), np.nan)
     sig.extra["F_out"] = final_fout
-    info = {
-        "alpha": alpha,
-        "alpha_in": a_in,
-        "alpha_out": a_out,
-        "correction": correction,
-        "per_term_alpha_in": lin,
-        "per_term_alpha_out": lout,
-        "n_tested": m,
-        "stopped": stopped,
-        "steps": n_steps,
-        "els_iterations": int(fit.iterations),
-        "els_iterations_total": int(state.iterations + fit.iterations),
-        "els_converged": bool(fit.converged),
-        "warnings": warn_list,
-    }
+    info = SelectionInfo(
+        alpha=alpha,
+        warnings=warn_list,
+        details={
+            "alpha_in": a_in,
+            "alpha_out": a_out,
+            "correction": correction,
+            "per_term_alpha_in": lin,
+            "per_term_alpha_out": lout,
+            "n_tested": m,
+            "stopped": stopped,
+            "steps": n_steps,
+            "els_iterations_total": int(state.iterations + fit.iterations),
+        },
+    )
     return finish_result("stepwise", fitter, fit, sig, history, info)

@@ -1,50 +1,59 @@
-"""t-test backward elimination on ELS estimates (paper Sec. IV.A, Eqs. 7–12).
+"""t-test backward elimination on ELS estimates (paper Sec. IV.A, Eqs. 7–12), and ``frols+ttest``.
 
-Each step estimates the current model by ELS (warm-started from the previous step's prediction
-errors), forms P̂ = σ̂²(ΨᵀΨ)⁻¹ (Eqs. 9–10) and t = θ̂ᵢ/√P̂ᵢᵢ (Eq. 11), and calls a term
-insignificant when its two-sided p value with N − p degrees of freedom exceeds the per-term level
-(equivalently: its interval θ̂ᵢ ± t(1 − a/2, N − p)·√P̂ᵢᵢ, Eq. 12 with the square root, contains
-zero).  Insignificant terms are removed (the least significant one per step by default) and the
-reduced model is re-estimated and re-tested until no term can be removed.
+Each step estimates the current model (warm-started from the previous step), forms its covariance
+P̂ and t = θ̂ᵢ/√P̂ᵢᵢ (Eq. 11), and calls a term insignificant when its two-sided p value with N − p
+degrees of freedom is at least the per-term level (equivalently: its interval
+θ̂ᵢ ± t(1 − a/2, N − p)·√P̂ᵢᵢ, Eq. 12 with the square root, contains zero).  Insignificant terms are
+removed (every one per step by default) and the reduced model is re-estimated and re-tested until no
+term can be removed (:mod:`narmax.selection.elimination`).  ``frols+ttest`` starts the elimination
+from a FROLS pre-selection.
 
 Options
 -------
+covariance : {"els", "ls"}, default "els"
+    P̂ = σ̂²M⁻¹M⁻ᵀ, the ELS covariance that accounts for the estimated noise regressors
+    (:mod:`narmax.estimation.sandwich`; a prediction-error fit's own covariance), or σ̂²(ΨᵀΨ)⁻¹ of
+    Eqs. 9–10.
 correction : {"bonferroni", "none"}, default "bonferroni"
     Per-term level ``alpha / m`` (``m`` candidates open to selection) or ``alpha``.
-removal : {"least", "all"}, default "least"
-    Remove the least significant insignificant term per step, or every insignificant term.
-preselect : {"auto", "never", "always"}, default "auto"
-    FROLS pre-selection when the full model cannot be fitted reliably (see
-    :mod:`narmax.selection.frols`).
+removal : {"all", "least"}, default "all"
+    Remove every insignificant term per step, or only the least significant one.
+reentry : {"final", "step", "never"}, default "final"
+    Re-entry of removed terms (see :func:`~narmax.selection.elimination.backward_elimination`).
+preselect : {"auto", "never", "always"}, default "auto" (``"always"`` for ``frols+ttest``)
+    FROLS pre-selection when the full model cannot be fitted reliably
+    (:func:`narmax.selection.forward.frols_preselect`).
 min_rows_per_term : float, default 10
     ``auto`` pre-selects below this many rows per candidate term (or on rank deficiency).
-max_iter, tol, residuals
-    ELS options.
+preselect_criterion, preselect_max_terms, step_tol
+    Pre-selection stop and size, ELS tolerance of the intermediate steps.
+max_iter, tol, residuals, estimator
+    Estimation options.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy import stats
 
+from ..estimation import SubModelFit, SubsetFitter
+from ..estimation.statistics import t_critical, t_statistics
 from ..regressors import Design
-from ._fitter import SubsetFit, SubsetFitter
-from ._pem import els_unscaled_covariance
-from .base import SelectionResult, register_method
-from .elimination import OptionParser, Significance, per_term_level
-from .strategy import run_backward
+from .elimination import Significance, run_backward
+from .options import OptionParser, per_term_level
+from .registry import register_method
+from .results import SelectionResult
 
-__all__ = ["t_test_significance", "TTester"]
+__all__ = ["t_test_significance", "TTester", "ttest_method", "frols_ttest_method"]
 
 
 def t_test_significance(
-    fit: SubsetFit, level: float, alpha: float, fitter: SubsetFitter | None = None, covariance: str = "ls"
+    fit: SubModelFit, level: float, alpha: float, fitter: SubsetFitter | None = None, covariance: str = "ls"
 ) -> Significance:
     """t statistics of a fitted sub-model and the decisions at per-term ``level``.
 
     Parameters
     ----------
-    fit : SubsetFit
+    fit : SubsetFit or PemFit
         The fitted sub-model.
     level : float
         Per-term significance level of the decision.
@@ -53,8 +62,8 @@ def t_test_significance(
     fitter : SubsetFitter, optional
         Needed for ``covariance="els"``.
     covariance : {"ls", "els"}
-        P̂ = σ̂²(ΨᵀΨ)⁻¹ (Eqs. 9–10), or the ELS estimating-equation covariance of
-        :mod:`narmax.selection._pem` (accounts for the estimated noise regressors).
+        The estimator's own unscaled covariance (σ̂²(ΨᵀΨ)⁻¹ of Eqs. 9–10 for ELS), or the asymptotic
+        one that accounts for the estimated noise regressors (:mod:`narmax.estimation.sandwich`).
 
     Returns
     -------
@@ -65,31 +74,39 @@ def t_test_significance(
         z = np.zeros(0)
         return Significance(z, np.zeros(0, bool), z, "p_value", z, z, z, z, {"t": z, "p_value": z})
     if covariance == "els" and fitter is not None:
-        var = np.diag(els_unscaled_covariance(fitter, fit)) * fit.sigma2
+        var = np.diag(fit.asymptotic_unscaled_covariance(fitter)) * fit.sigma2
         se = np.sqrt(np.clip(var, 0.0, None))
     else:
         se = fit.std_errors()
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.where(se > 0, fit.theta / se, np.inf * np.sign(fit.theta))
-    dof = fit.dof
-    p = 2.0 * stats.t.sf(np.abs(t), dof)
-    q = stats.t.ppf(1.0 - alpha / 2.0, dof)
-    crit = stats.t.isf(level / 2.0, dof)
+    st = t_statistics(fit.theta, se, fit.dof, alpha)
+    crit = t_critical(level, fit.dof)
     return Significance(
-        order=np.abs(t),
-        significant=p < level,
-        statistic=p,
+        order=np.abs(st.t_values),
+        significant=st.p_values < level,
+        statistic=st.p_values,
         statistic_name="p_value",
         std_errors=se,
-        ci_low=fit.theta - q * se,
-        ci_high=fit.theta + q * se,
-        distance=np.abs(t) - crit,
-        extra={"t": t, "p_value": p},
+        ci_low=st.ci_low,
+        ci_high=st.ci_high,
+        distance=np.abs(st.t_values) - crit,
+        extra={"t": st.t_values, "p_value": st.p_values},
     )
 
 
 class TTester:
-    """Tester of the elimination driver: t tests at a fixed per-term level."""
+    """Tester of the elimination driver: t tests at a fixed per-term level.
+
+    Parameters
+    ----------
+    level : float
+        Per-term level of the decision.
+    alpha : float
+        Level of the reported intervals.
+    fitter : SubsetFitter, optional
+        Needed for ``covariance="els"``.
+    covariance : {"els", "ls"}, default "els"
+        Covariance of precise fits (screening fits use ``"ls"``).
+    """
 
     name = "ttest"
 
@@ -101,23 +118,42 @@ class TTester:
         self.fitter = fitter
         self.covariance = covariance
 
-    def __call__(self, fit: SubsetFit, precise: bool = True) -> Significance:
+    def __call__(self, fit: SubModelFit, precise: bool = True) -> Significance:
         cov = self.covariance if precise else "ls"
         return t_test_significance(fit, self.level, self.alpha, self.fitter, cov)
 
     def info(self) -> dict:
+        """Method-specific entries of the result's info."""
         return {"covariance": self.covariance}
+
+
+def _ttest_factory(opts: OptionParser, alpha: float):
+    covariance = opts.get("covariance", "els", choices=("els", "ls"))
+
+    def make(fitter: SubsetFitter, m: int, correction: str) -> TTester:
+        return TTester(per_term_level(alpha, correction, m), alpha, fitter, covariance)
+
+    return make
 
 
 @register_method("ttest")
 def ttest_method(
-    design: Design, *, alpha: float, n_bootstrap: int, seed, forced, **options
+    design: Design, *, alpha: float, n_bootstrap: int, seed, forced, cache=None, **options
 ) -> SelectionResult:
     """t-test backward elimination (see the module docstring for the options)."""
     opts = OptionParser("ttest", options)
-    covariance = opts.get("covariance", "els", choices=("els", "ls"))
+    make = _ttest_factory(opts, alpha)
+    return run_backward("ttest", design, opts, make, alpha=alpha, forced=forced, seed=seed, cache=cache)
 
-    def make_tester(fitter: SubsetFitter, m: int, correction: str) -> TTester:
-        return TTester(per_term_level(alpha, correction, m), alpha, fitter, covariance)
 
-    return run_backward("ttest", design, opts, make_tester, alpha=alpha, forced=forced, seed=seed)
+@register_method("frols+ttest")
+def frols_ttest_method(
+    design: Design, *, alpha: float, n_bootstrap: int, seed, forced, cache=None, **options
+) -> SelectionResult:
+    """FROLS pre-selection, then t-test backward elimination (options of ``ttest``)."""
+    opts = OptionParser("frols+ttest", options)
+    make = _ttest_factory(opts, alpha)
+    return run_backward(
+        "frols+ttest", design, opts, make, alpha=alpha, forced=forced, seed=seed, cache=cache,
+        preselect_default="always",
+    )

@@ -107,8 +107,8 @@ _SEED_SCHEME = (
 
 
 #: Modules whose code determines a realization's result; their source is fingerprinted (see ``code_fingerprint``).
-_RESULT_MODULES = ("data.py", "terms.py", "candidates.py", "regressors.py", "estimation.py", "recursion.py",
-                   "pem.py", "selection", "systems")
+_RESULT_MODULES = ("data.py", "terms.py", "candidates.py", "regressors.py", "estimation", "recursion.py",
+                   "selection", "systems")
 
 
 def code_fingerprint() -> str:

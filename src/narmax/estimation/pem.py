@@ -1,107 +1,36 @@
-"""Covariance of ELS estimates that accounts for the estimated noise regressors.
+"""Prediction-error estimation of a sub-model: damped Gauss–Newton on the one-step prediction errors.
 
-ELS (Sec. III) solves Ψ(ε̂)ᵀε̂ = 0 with ε̂ = z − Ψ(ε̂)θ̂: the noise columns are built from the
-estimate's own prediction errors.  The covariance P̂ = σ̂²(ΨᵀΨ)⁻¹ of Eqs. (9)–(10) treats those
-columns as fixed regressors and is too small for the coefficients the noise model interacts with
-(measured on Billings' example: null-term t statistics with a standard deviation of up to 1.5
-instead of 1).  Linearising the fixed point gives the estimating-equation ("sandwich")
-covariance
+ELS converges only where the noise model satisfies a strictly-positive-real condition; on output
+noise through a lightly damped structure (the paper's aeroelastic system) it stalls 60–140 standard
+errors from the truth.  :func:`pem_fit` minimises the energy of the model's own one-step prediction
+errors instead, with the gradient Ψ̃ = −∂ε/∂θ of :mod:`narmax.estimation.error_filter`.  Its
+pieces, and why each is there, are described in ``docs/estimation.md``:
 
-    Cov(θ̂) ≈ σ² (ΨᵀΨ̃)⁻¹ ΨᵀΨ (Ψ̃ᵀΨ)⁻¹,     Ψ̃ = −∂ε/∂θ = (I + D)⁻¹ Ψ,
+* :class:`_ErrorRecursion` — ε(θ) set up once per fit (compiled recursion over the noise terms);
+* :func:`burn_in_mask` — the start-up rows left out of the criterion;
+* :func:`pem_fit` — the Gauss–Newton iteration with step halving and a stable start.
 
-where Ψ̃ is the prediction-error gradient: Ψ filtered by the time-varying recursion
-Ψ̃(n) = Ψ(n) − Σ_k a_k(n) Ψ̃(n − k), a_k(n) = Σ_j θ̂_j ∂ψ_j(n)/∂e(n − k) (for an ARMAX model
-this is the familiar 1/C(q) filter).  With Ψ = QR, Cov = σ² M⁻¹M⁻ᵀ with M = QᵀΨ̃, and the
-matching bootstrap replicates are θ* − θ̂ = M⁻¹Qᵀε* — the same one ``(k × N)(N × B)``
-product as with fixed noise regressors, and a ``k × k`` solve instead of the triangular one.
-Without noise terms Ψ̃ = Ψ and M = R: both reduce to the paper's formulas.
+The score test of a candidate term is ``PemFit.partial_f`` (:mod:`narmax.estimation.fits`); which
+start a fit gets, and when structure detection switches to this estimator, is the sub-model
+fitter's business (:mod:`narmax.estimation.submodel`, :mod:`narmax.estimation.switch`).
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 import scipy.linalg
 
 from ..errors import RankDeficientError
-from ..estimation import divergence_error
-from ..pem import _spectral_radius, ar_filter, prediction_errors
-from ..pem import filter_coefficients as core_filter_coefficients
 from ..recursion import _compile_feedback, _recurse
 from ..regressors import Design
-from ._fitter import PemFit, SubsetFit, SubsetFitter
+from .els_loop import divergence_error, divergence_limit
+from .error_filter import filter_coefficients, filtered, prediction_errors, spectral_radius
+from .fits import PemFit
 
-__all__ = [
-    "pem_gradient",
-    "els_factor",
-    "filter_coefficients",
-    "els_unscaled_covariance",
-    "pem_fit",
-    "score_f",
-]
+__all__ = ["pem_fit", "burn_in_mask", "PEM_STEP_TOL", "PEM_MAX_ITER", "BURN_IN_DECAY"]
 
-
-def filter_coefficients(fitter: SubsetFitter, fit: SubsetFit) -> tuple[np.ndarray, np.ndarray]:
-    """a_k(n) = Σ_j θ_j ∂ψ_j(n)/∂e(n − k) over the noise terms of ``fit`` (see :func:`narmax.pem.filter_coefficients`).
-
-    Parameters
-    ----------
-    fitter : SubsetFitter
-        The fitter of the design.
-    fit : SubsetFit
-        The sub-model fit.
-
-    Returns
-    -------
-    lags : ndarray of int
-    a : ndarray, shape (len(lags), n_rows)
-    """
-    eps = fit.eps_in if fit.eps_in is not None else fit.prediction_errors
-    return core_filter_coefficients(fitter.design, fit.cols, fit.theta, eps)
-
-
-def pem_gradient(fitter: SubsetFitter, fit: SubsetFit, psi: np.ndarray | None = None) -> np.ndarray:
-    """Ψ̃ = −∂ε/∂θ of the sub-model ``fit`` (columns in the order of ``fit.cols``)."""
-    if psi is None:
-        psi = fitter.design.matrix(fit.eps_in, fit.cols)
-    lags, a = filter_coefficients(fitter, fit)
-    return _filtered(fitter.design, psi, lags, a, None)
-
-
-def els_factor(fitter: SubsetFitter, fit: SubsetFit, q: np.ndarray | None = None) -> np.ndarray | None:
-    """M = Q_Sᵀ Ψ̃ (pivoted order, k × k) of a sub-model with noise terms; None without them.
-
-    ``Cov(θ̂_pivoted) = σ² M⁻¹M⁻ᵀ`` and bootstrap deviations are ``M⁻¹ Q_Sᵀ ε*``.
-    """
-    if fit.k == 0 or isinstance(fit, PemFit) or not fitter.noise_mask[fit.cols].any():
-        return None  # a prediction-error fit's covariance is already σ̂²(Ψ̃ᵀΨ̃)⁻¹
-    if q is None:
-        q = fitter.explicit_q(fit)
-    g = pem_gradient(fitter, fit)
-    return q.T @ g[:, fit.pa]
-
-
-def cached_els_factor(fitter: SubsetFitter, fit: SubsetFit) -> np.ndarray | None:
-    """:func:`els_factor`, computed once per fit."""
-    if not hasattr(fit, "_els_factor"):
-        fit._els_factor = els_factor(fitter, fit)  # type: ignore[attr-defined]
-    return fit._els_factor  # type: ignore[attr-defined]
-
-
-def els_unscaled_covariance(fitter: SubsetFitter, fit: SubsetFit) -> np.ndarray:
-    """M⁻¹M⁻ᵀ in the order of ``fit.cols`` (the LS (ΨᵀΨ)⁻¹ when the model has no noise terms)."""
-    m = cached_els_factor(fitter, fit)
-    if m is None:
-        return fit.unscaled_covariance()
-    minv = np.linalg.inv(m)
-    k = fit.k
-    cov = np.empty((k, k))
-    cov[np.ix_(fit.pa, fit.pa)] = minv @ minv.T
-    return cov
-
-
-# ---------------------------------------------------------------------------------------------
-# Prediction-error (Gauss–Newton) estimation of a sub-model
-# ---------------------------------------------------------------------------------------------
 
 PEM_STEP_TOL = 0.05
 """Convergence test of :func:`pem_fit`: the last Gauss–Newton step moved every coefficient by less
@@ -126,8 +55,8 @@ def _gradient_matrix(design: Design, cols: np.ndarray, theta: np.ndarray, eps: n
         psi = design.matrix(eps, cols)
     else:
         _fill_noise_columns(design, cols, eps, psi)
-    lags, a = core_filter_coefficients(design, cols, theta, eps, smooth=True)
-    return _filtered(design, psi, lags, a, keep), lags, a
+    lags, a = filter_coefficients(design, cols, theta, eps, smooth=True)
+    return filtered(design, psi, lags, a, keep), lags, a
 
 
 def _regressor_buffer(design: Design, cols: np.ndarray) -> np.ndarray:
@@ -140,19 +69,6 @@ def _fill_noise_columns(design: Design, cols: np.ndarray, eps: np.ndarray, psi: 
     pos = np.flatnonzero(design.noise_mask[cols])
     if pos.size:
         psi[:, pos] = design.matrix(eps, cols[pos])
-
-
-def _filtered(design: Design, x: np.ndarray, lags: np.ndarray, a: np.ndarray, keep) -> np.ndarray:
-    """Columns ``x`` through the error filter (lags, a), zero outside ``keep`` (a new array)."""
-    if lags.size:
-        offsets = np.asarray(design.offsets, dtype=np.int64)
-        with np.errstate(all="ignore"):
-            x = ar_filter(np.ascontiguousarray(x), lags.astype(np.int64), a, offsets)
-    else:
-        x = x.copy()  # never alias the caller's buffer
-    if keep is not None:
-        x[~keep] = 0.0
-    return x
 
 
 def _scaled_cholesky(g: np.ndarray, names: list[str]) -> tuple[np.ndarray, np.ndarray]:
@@ -183,8 +99,8 @@ class _ErrorRecursion:
     """ε(θ) of one sub-model, set up once per fit: the process part is one product with the design's
     fixed columns, and only the noise terms run in the compiled recursion.
 
-    Falls back to :func:`narmax.pem.prediction_errors` when a noise term multiplies e with another
-    signal or uses a basis the compiled kernel does not know.
+    Falls back to :func:`narmax.estimation.error_filter.prediction_errors` when a noise term multiplies
+    e with another signal or uses a basis the compiled kernel does not know.
     """
 
     def __init__(self, design: Design, cols: np.ndarray, keep: np.ndarray | None) -> None:
@@ -245,7 +161,7 @@ def burn_in_mask(design: Design, cols: np.ndarray, theta: np.ndarray) -> np.ndar
     dominate the criterion and pull spurious terms in.  The first ⌈log(BURN_IN_DECAY)/log ρ⌉ rows of
     each record are therefore left out (at least 10 × the largest lag, at most a fifth of the record).
     """
-    rho = max(_spectral_radius(design, cols, theta, "z"), _spectral_radius(design, cols, theta, "e"))
+    rho = max(spectral_radius(design, cols, theta, "z"), spectral_radius(design, cols, theta, "e"))
     rho = min(max(rho, 0.5), 0.9995)
     rows = int(np.ceil(np.log(BURN_IN_DECAY) / np.log(rho)))
     lo = 10 * max(design.max_lag, 1)
@@ -257,7 +173,7 @@ def burn_in_mask(design: Design, cols: np.ndarray, theta: np.ndarray) -> np.ndar
 
 
 def pem_fit(
-    fitter: SubsetFitter,
+    fitter: Any,
     cols,
     theta0: np.ndarray,
     *,
@@ -269,8 +185,9 @@ def pem_fit(
 
     Minimises the energy of the one-step prediction errors ε(θ) (the model's own recursion, pre-sample
     errors zero).  Each step solves the normal equations of the column-scaled gradient Ψ̃ = −∂ε/∂θ
-    (:mod:`narmax.pem`); a step that does not lower the energy — in particular one that makes the error
-    recursion unstable, whose energy is then huge or infinite — is halved until it does.  The start
+    (:mod:`narmax.estimation.error_filter`); a step that does not lower the energy — in particular one
+    that makes the error recursion unstable, whose energy is then huge or infinite — is halved until it
+    does.  The start
     is the better (lower energy) of ``theta0`` and ``theta0`` with the noise coefficients set to zero
     (a model without error feedback is always stable), so an unstable ELS iterate is never a trap.
 
@@ -294,8 +211,7 @@ def pem_fit(
     -------
     PemFit
         ``residuals`` are the prediction errors (zero on burn-in rows; ``eps_in`` has them on all
-        rows), ``ra`` the Cholesky factor of Ψ̃ᵀΨ̃ (so the
-        covariance is σ̂²(Ψ̃ᵀΨ̃)⁻¹), ``g`` = Ψ̃.
+        rows), ``r`` the Cholesky factor of Ψ̃ᵀΨ̃ (so the covariance is σ̂²(Ψ̃ᵀΨ̃)⁻¹), ``g`` = Ψ̃.
     """
     design = fitter.design
     cols = np.asarray(cols, dtype=int)
@@ -353,21 +269,16 @@ def pem_fit(
             break  # linearised recursion unstable here: keep the estimate, not converged
         g, lags, a = g_new, lags_new, a_new
         s, r = _scaled_cholesky(g, names)
-    limit = 1e6 * max(fitter.yy, np.finfo(float).tiny)
-    if v > limit:
+    if v > divergence_limit(fitter.yy):
         raise divergence_error(it, v)
-    ra = r * s[None, :]  # Cholesky factor of GᵀG itself: GᵀG = (R diag(s))ᵀ (R diag(s))
     return PemFit(
         cols=cols,
         theta=theta,
         residuals=eps if keep is None else np.where(keep, eps, 0.0),
         rss=v,
         dof=dof,
-        qa=np.eye(k),
-        ra=ra,
-        pa=np.arange(k),
+        r=r * s[None, :],  # Cholesky factor of GᵀG itself: GᵀG = (R diag(s))ᵀ (R diag(s))
         eps_in=eps,
-        t_cols=cols.copy(),
         iterations=it,
         converged=converged,
         changes=changes,
@@ -376,42 +287,3 @@ def pem_fit(
         a=a,
         keep=keep,
     )
-
-
-def score_f(fitter: SubsetFitter, fit: PemFit, candidates) -> tuple[np.ndarray, int]:
-    """Score (Lagrange-multiplier) F of adding each candidate to the prediction-error fit ``fit``.
-
-    The candidate's gradient column is its regressor (built from the fit's prediction errors) filtered
-    by the fit's error filter; F = (wᵀε̂)² / (‖w‖² σ̂²₊) with w that column's part outside span(Ψ̃) and
-    σ̂²₊ the variance after the corresponding Gauss–Newton step — the partial F of least squares,
-    with Ψ̃ for Ψ.
-
-    Returns
-    -------
-    F : ndarray
-        One value per candidate (NaN when it depends linearly on the model).
-    dof : int
-        N − k − 1.
-    """
-    design = fitter.design
-    cand = np.asarray(candidates, dtype=int)
-    x = _filtered(design, design.matrix(fit.eps_in, cand), fit.lags, fit.a, fit.keep)
-    k = fit.k
-    dof = fit.dof - 1
-    eps = fit.residuals
-    col2 = np.einsum("ij,ij->j", x, x)
-    xe = x.T @ eps
-    if k:
-        # w = x − G(GᵀG)⁻¹Gᵀx without forming it: ‖w‖² = ‖x‖² − ‖R⁻ᵀGᵀx‖², wᵀε = xᵀε − (R⁻ᵀGᵀx)ᵀ(R⁻ᵀGᵀε)
-        a = scipy.linalg.solve_triangular(fit.ra, fit.g.T @ x, trans="T", check_finite=False)
-        b = scipy.linalg.solve_triangular(fit.ra, fit.g.T @ eps, trans="T", check_finite=False)
-        nrm2 = col2 - np.einsum("ij,ij->j", a, a)
-        gv = xe - a.T @ b
-    else:
-        nrm2, gv = col2, xe
-    ok = np.isfinite(nrm2) & (nrm2 > 1e-8 * np.maximum(col2, np.finfo(float).tiny))
-    drss = np.where(ok, gv * gv / np.where(ok, nrm2, 1.0), 0.0)
-    out = np.full(cand.size, np.nan)
-    new_rss = np.maximum(fit.rss - drss, np.finfo(float).tiny)
-    out[ok] = drss[ok] / (new_rss[ok] / dof)
-    return out, dof

@@ -1,4 +1,4 @@
-"""Prediction-error gradient of a NARMAX sub-model: the error filter and the filtered regressors.
+"""The prediction-error gradient of a NARMAX sub-model: the error filter and the filtered regressors.
 
 Pseudo-linear ELS converges only when the noise model satisfies a strictly-positive-real
 condition (1/C(q) − 1/2 SPR for a linear MA part).  Output-additive noise on a lightly damped
@@ -7,8 +7,8 @@ whose roots lie next to the unit circle, and ELS then oscillates (measured on th
 aeroelastic system: a relative residual change of ~0.1 per iteration after hundreds of
 iterations, estimates 60–140 standard errors off).  The paper names PEM — the true gradient — as
 the alternative.  This module holds its building blocks; the Gauss–Newton fit that uses them is
-:func:`narmax.selection._pem.pem_fit` (behind ``estimator="pem"|"auto"`` in structure detection and
-``refine="pem"|"auto"`` in :func:`narmax.estimation.extended_least_squares`).
+:func:`narmax.estimation.pem.pem_fit`, and the ELS covariance that uses them is
+:mod:`narmax.estimation.sandwich`.
 
 The gradient of ε(n; θ) = z(n) − Σ_j θ_j ψ_j(n; ε) is the recursion
 
@@ -24,16 +24,18 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from .recursion import design_prediction_errors
-from .regressors import Design, _atom_column, _term_column, record_signals
-from .terms import BasisCall, Lagged
+from ..recursion import design_prediction_errors
+from ..regressors import Design, _atom_column, _term_column, record_signals
+from ..terms import BasisCall, Lagged
 
 __all__ = [
     "prediction_errors",
     "gradient",
     "filter_coefficients",
     "ar_filter",
+    "filtered",
     "basis_of_errors",
+    "spectral_radius",
 ]
 
 
@@ -170,7 +172,32 @@ def gradient(design: Design, cols: np.ndarray, theta: np.ndarray, eps: np.ndarra
     return -ar_filter(np.ascontiguousarray(psi), lags.astype(np.int64), a, offsets)
 
 
-def _spectral_radius(design: Design, cols: np.ndarray, theta: np.ndarray, signal: str) -> float:
+def filtered(design: Design, x: np.ndarray, lags: np.ndarray, a: np.ndarray, keep=None) -> np.ndarray:
+    """Columns ``x`` through the error filter (``lags``, ``a``), zero outside ``keep`` (a new array).
+
+    Parameters
+    ----------
+    design : Design
+        The design (its record boundaries restart the filter).
+    x : ndarray, shape (n_rows, k)
+        Columns to filter.
+    lags, a : ndarray
+        The filter of :func:`filter_coefficients`.
+    keep : ndarray of bool, optional
+        Rows to keep (the others are set to zero).
+    """
+    if lags.size:
+        offsets = np.asarray(design.offsets, dtype=np.int64)
+        with np.errstate(all="ignore"):
+            x = ar_filter(np.ascontiguousarray(x), lags.astype(np.int64), a, offsets)
+    else:
+        x = x.copy()  # never alias the caller's buffer
+    if keep is not None:
+        x[~keep] = 0.0
+    return x
+
+
+def spectral_radius(design: Design, cols: np.ndarray, theta: np.ndarray, signal: str) -> float:
     """Largest root modulus of the linear lag polynomial 1 − Σ c_k q^-k of ``signal`` in the sub-model."""
     coef: dict[int, float] = {}
     for c, th in zip(cols, theta, strict=True):

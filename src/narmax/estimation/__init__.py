@@ -1,0 +1,50 @@
+"""Estimation: least squares, ELS, prediction error, and the sub-model fitter of structure detection.
+
+Where things live (each module has one job; every import points down this list):
+
+================================  =====================================================================
+``lstsq``                         least squares by pivoted QR and the one numerical-rank test
+``statistics``                    t values, p values, intervals, significance levels (``check_alpha``)
+``els_loop``                      the one ELS iteration (convergence, stall and divergence tests)
+``switch``                        the estimator vocabulary ``auto | els | pem`` and the ELS → PEM rule
+``error_filter``                  the prediction-error gradient: error filter and filtered regressors
+``sandwich``                      the ELS covariance that accounts for the estimated noise regressors
+``bootstrap_kernel``              all bootstrap re-estimates in one blocked product
+``results``                       typed public results naming their estimator (``ELSResult``, ``PEMResult``)
+``fits``                          sub-model fits with one interface (``SubsetFit``, ``PemFit``)
+``pem``                           the prediction-error (Gauss–Newton) fit, burn-in rows
+``cache``                         ``FitCache``: cold fits shared explicitly between fitters
+``submodel``                      ``SubsetFitter``: compressed coordinates, and which estimator runs when
+``els``                           ``extended_least_squares``, the core entry point
+================================  =====================================================================
+"""
+
+from .cache import FitCache
+from .els import extended_least_squares
+from .els_loop import ConvergenceWarning, stalled
+from .fits import PemFit, SubModelFit, SubsetFit
+from .lstsq import LSFit, lstsq_qr
+from .results import ELSResult, EstimationResult, PEMResult
+from .statistics import ParameterStats, check_alpha, parameter_stats
+from .submodel import SubsetFitter
+from .switch import ESTIMATORS
+
+__all__ = [
+    "LSFit",
+    "ParameterStats",
+    "ELSResult",
+    "PEMResult",
+    "EstimationResult",
+    "lstsq_qr",
+    "parameter_stats",
+    "extended_least_squares",
+    "check_alpha",
+    "ConvergenceWarning",
+    "stalled",
+    "ESTIMATORS",
+    "FitCache",
+    "SubsetFitter",
+    "SubsetFit",
+    "PemFit",
+    "SubModelFit",
+]

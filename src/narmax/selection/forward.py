@@ -1,0 +1,282 @@
+"""Forward orthogonal regression with the error-reduction ratio (FROLS): the forward algorithm.
+
+FROLS (Billings, Chen & Korenberg) grows the model one term at a time: every candidate is
+orthogonalised against the terms already chosen (modified Gram–Schmidt), and the one with the
+largest error-reduction ratio ERR = (wᵀz)² / (wᵀw · zᵀz) — the fraction of the output energy it
+explains — enters.  All of this runs on the compressed representation of
+:class:`~narmax.estimation.SubsetFitter` (same inner products as the full ``N``-row matrices), so a
+forward pass costs ``O(m p k)`` with ``m ≤ p`` instead of ``O(N p k)``.
+
+Used by the ``frols`` method (:mod:`narmax.selection.frols`) and by the pre-selection of the
+backward-elimination methods (:func:`frols_preselect`).
+
+Stopping
+--------
+``criterion="ftest"``: stop when the best candidate's partial-F p value reaches the per-term level;
+``"bic"``: the model size minimising N·log(RSS/N) + k·log N; ``"aic"``: N·log(RSS/N) + 2k;
+``"err"``: stop once 1 − ΣERR < ``err_tol``.  The criteria are evaluated along the forward path up to
+``max_terms`` (default: as many terms as leave ``min_rows_per_term`` rows per term, at most the
+candidate count) — one pass, never a re-run per model size.
+
+Noise terms
+-----------
+The e-regressors need prediction errors, which need a model.  Pass 1 selects among the process
+(non-noise) candidates only; the selected model is estimated by ELS, its prediction errors
+build the noise columns, and a new forward pass selects among *all* candidates; this repeats
+(ELS warm-started each time) until the selection no longer changes or ``noise_passes`` passes
+have run.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy import stats
+
+from ..estimation import SubsetFitter
+
+__all__ = ["ForwardPath", "forward_path", "frols_select", "frols_preselect"]
+
+
+@dataclass
+class ForwardPath:
+    """One FROLS forward pass.
+
+    Attributes
+    ----------
+    order : list of int
+        Columns in order of entry (forced columns first).
+    err : ndarray
+        ERR of each entered column.
+    rss : ndarray
+        RSS after each entry (``rss[k]`` for the first ``k + 1`` columns); ``rss0`` before any.
+    rss0 : float
+    n_forced : int
+    """
+
+    order: list[int]
+    err: np.ndarray
+    rss: np.ndarray
+    rss0: float
+    n_forced: int
+
+    def size(self, criterion: str, n: int, err_tol: float, level: float = 0.05) -> int:
+        """Number of columns (including forced ones) chosen by ``criterion``."""
+        k_all = len(self.order)
+        if k_all == self.n_forced:
+            return k_all
+        if criterion == "ftest":
+            prev = self.rss0
+            for k in range(k_all):
+                rss = self.rss[k]
+                if k >= self.n_forced:
+                    dof = n - (k + 1)
+                    fval = (prev - rss) / max(rss / max(dof, 1), np.finfo(float).tiny)
+                    if dof < 1 or stats.f.sf(fval, 1, dof) >= level:
+                        return k
+                prev = rss
+            return k_all
+        if criterion == "err":
+            total = 0.0
+            for k in range(k_all):
+                total += self.err[k]
+                if k + 1 >= self.n_forced and 1.0 - total < err_tol:
+                    return k + 1
+            return k_all
+        pen = 2.0 if criterion == "aic" else math.log(n)
+        sizes = np.arange(self.n_forced, k_all + 1)
+        rss = np.concatenate([[self.rss0], self.rss])[sizes]
+        with np.errstate(divide="ignore"):
+            crit = n * np.log(np.maximum(rss, 1e-300) / n) + pen * sizes
+        return int(sizes[int(np.argmin(crit))])
+
+
+def forward_path(
+    t: np.ndarray,
+    b: np.ndarray,
+    rho2: float,
+    cols: Sequence[int],
+    *,
+    forced: Sequence[int] = (),
+    max_terms: int,
+    yy: float,
+    stop_err_tol: float | None = None,
+) -> ForwardPath:
+    """Forward orthogonal selection on a compressed problem.
+
+    Parameters
+    ----------
+    t : ndarray, shape (m, q)
+        Compressed candidate columns (coordinates of the design columns ``cols``).
+    b : ndarray, shape (m,)
+        Compressed target.
+    rho2 : float
+        Squared norm of the target outside the coordinate space.
+    cols : sequence of int
+        Design column of each column of ``t``.
+    forced : sequence of int
+        Design columns entered first.
+    max_terms : int
+        Largest model size explored.
+    yy : float
+        zᵀz, the denominator of ERR.
+    stop_err_tol : float, optional
+        Stop as soon as 1 − ΣERR < tol (the ``err`` criterion needs no longer path).
+
+    Returns
+    -------
+    ForwardPath
+    """
+    a = np.array(t, dtype=float, copy=True)
+    r = np.array(b, dtype=float, copy=True)
+    cols = [int(c) for c in cols]
+    where = {c: i for i, c in enumerate(cols)}
+    norms0 = np.sqrt(np.sum(a * a, axis=0))
+    alive = norms0 > 0
+    rss = float(r @ r) + rho2
+    rss0 = rss
+    order: list[int] = []
+    errs: list[float] = []
+    rsss: list[float] = []
+    forced_pos = [where[int(f)] for f in forced if int(f) in where]
+    yy = max(yy, np.finfo(float).tiny)
+    total_err = 0.0
+    max_terms = min(max_terms, len(cols), a.shape[0])
+    while len(order) < max_terms:
+        nrm2 = np.sum(a * a, axis=0)
+        ok = alive & (nrm2 > (1e-10 * norms0) ** 2)
+        if len(order) < len(forced_pos):
+            j = forced_pos[len(order)]
+            if not ok[j]:
+                alive[j] = False
+                forced_pos.pop(len(order))
+                continue
+        else:
+            if not ok.any():
+                break
+            g = a.T @ r
+            score = np.where(ok, g * g / np.where(ok, nrm2, 1.0), -1.0)
+            j = int(np.argmax(score))
+        norm = math.sqrt(float(nrm2[j]))
+        q = a[:, j] / norm
+        gj = float(q @ r)
+        r -= gj * q
+        a -= np.outer(q, q @ a)
+        # re-orthogonalise against q (modified Gram–Schmidt, twice is enough)
+        a -= np.outer(q, q @ a)
+        alive[j] = False
+        a[:, j] = 0.0
+        rss = max(rss - gj * gj, 0.0)
+        err = gj * gj / yy
+        total_err += err
+        order.append(cols[j])
+        errs.append(err)
+        rsss.append(rss)
+        if stop_err_tol is not None and len(order) >= len(forced_pos) and 1.0 - total_err < stop_err_tol:
+            break
+    return ForwardPath(order, np.array(errs), np.array(rsss), rss0, min(len(forced_pos), len(order)))
+
+
+def _default_max_terms(fitter: SubsetFitter, n_cols: int, min_rows_per_term: float) -> int:
+    return max(1, min(n_cols, int(fitter.n // max(min_rows_per_term, 1.0)), fitter.n - 1))
+
+
+def frols_select(
+    fitter: SubsetFitter,
+    forced: Sequence[int],
+    *,
+    criterion: str = "bic",
+    err_tol: float = 1e-3,
+    max_terms: int | None = None,
+    min_rows_per_term: float = 10.0,
+    noise_passes: int = 4,
+    level: float = 0.05,
+    els_options: dict[str, Any],
+) -> tuple[list[int], ForwardPath, list[dict[str, Any]], np.ndarray | None]:
+    """FROLS with the noise-term passes described in the module docstring.
+
+    Returns
+    -------
+    selected : list of int
+        Chosen columns in order of entry.
+    path : ForwardPath
+        The last forward pass.
+    passes : list of dict
+        ``{"pass", "selected"}`` per pass.
+    errors : ndarray or None
+        ELS prediction errors of the selected model (None if it has no noise terms).
+    """
+    design = fitter.design
+    n = fitter.n
+    proc = [int(c) for c in fitter.proc]
+    all_cols = list(range(design.p))
+    forced = [int(f) for f in forced]
+    has_noise = bool(fitter.noise_mask.any())
+
+    def one_pass(cols: list[int], eps: np.ndarray | None) -> tuple[list[int], ForwardPath]:
+        mt = max_terms if max_terms is not None else _default_max_terms(fitter, len(cols), min_rows_per_term)
+        t, b, rho2, *_ = fitter.compressed(np.asarray(cols, dtype=int), eps)
+        fcols = [f for f in forced if f in cols]
+        path = forward_path(
+            t,
+            b,
+            rho2,
+            cols,
+            forced=fcols,
+            max_terms=mt,
+            yy=fitter.yy,
+            stop_err_tol=err_tol if criterion == "err" else None,
+        )
+        k = path.size(criterion, n, err_tol, level)
+        return path.order[:k], path
+
+    passes: list[dict[str, Any]] = []
+    sel, path = one_pass(proc, None)
+    passes.append({"pass": 1, "selected": [fitter.names[c] for c in sel]})
+    eps = None
+    if has_noise:
+        fit = fitter.els(sorted(sel), **els_options)
+        eps = fit.prediction_errors
+        for i in range(2, noise_passes + 2):
+            new, path = one_pass(all_cols, eps)
+            passes.append({"pass": i, "selected": [fitter.names[c] for c in new]})
+            fit = fitter.els(sorted(new), initial_errors=eps, **els_options)
+            eps = fit.prediction_errors
+            if sorted(new) == sorted(sel):
+                sel = new
+                break
+            sel = new
+    return sel, path, passes, eps
+
+
+def frols_preselect(
+    fitter: SubsetFitter,
+    forced: Sequence[int],
+    *,
+    criterion: str = "bic",
+    max_terms: int | None = None,
+    min_rows_per_term: float = 10.0,
+    els_options: dict[str, Any],
+) -> list[int]:
+    """Forward pre-selection for the combined strategy: FROLS (BIC stop by default).
+
+    Returns
+    -------
+    list of int
+        Sorted pre-selected columns (forced columns included).
+    """
+    kw = {k: v for k, v in els_options.items() if k in ("max_iter", "tol")}
+    kw["warn"] = False
+    sel, *_ = frols_select(
+        fitter,
+        forced,
+        criterion=criterion,
+        max_terms=max_terms,
+        min_rows_per_term=min_rows_per_term,
+        els_options=kw,
+    )
+    return sorted(set(sel) | {int(f) for f in forced})
