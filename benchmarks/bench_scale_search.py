@@ -40,7 +40,7 @@ TARGET_S = 60.0
 # cProfile entries whose cumulative time is attributed to each phase (first match wins, most specific first)
 _PHASES = (
     ("bootstrap replicates", ("bootstrap.py:", "replicates")),
-    ("extended least squares", ("_fitter.py:", "els"), ("estimation.py:", "extended_least_squares")),
+    ("extended least squares", ("submodel.py:", "els"), ("els.py:", "extended_least_squares")),
     ("regressor matrix", ("regressors.py:", "__init__"),),
     ("cross-validation metrics", ("model.py:", "fit_metrics"),),
 )

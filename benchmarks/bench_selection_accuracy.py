@@ -157,8 +157,7 @@ def print_table(system: str, per: dict, n: int, wall: float) -> None:
 
 
 def _calibration_one(i: int, with_refit: bool) -> dict:
-    from narmax.selection._fitter import SubsetFitter
-
+    from narmax.selection import SubsetFitter
     from narmax.selection.bootstrap import BootstrapTester
     from narmax.selection.ttest import t_test_significance
 
