@@ -142,3 +142,39 @@ def test_bad_data():
         est.fit(np.ones(300), z)
     with pytest.raises(DataError, match="too few samples"):
         NarmaxRegressor(candidates="poly:nu=2,nz=2,ne=0,degree=3", method="none").fit(u[:12], z[:12])
+
+
+def test_model_records_its_estimator_and_interval_kind():
+    u, z, _ = billings_narmax(800, 5)
+    spec = "terms:z(n-1);u(n-2);u(n-2)^2;u(n-1);e(n-1);u(n-1)*e(n-2)"
+    t_model = NarmaxRegressor(candidates=spec, method="ttest").fit(u, z).model_
+    assert t_model.estimator == "els" and t_model.interval == "t"
+    assert {"t", "p"} <= set(t_model.summary_frame().columns)
+    assert "95% Student t" in t_model.summary() and "els" in t_model.summary()
+    est = NarmaxRegressor(candidates=spec, method="bootstrap", n_bootstrap=50).fit(u, z)
+    boot = est.model_
+    assert boot.interval == "bootstrap_percentile" and boot.estimator == est.selection_.fit.estimator
+    frame = boot.summary_frame()
+    # no Student-t p values from bootstrap standard errors: the bootstrap statistics of the selection instead
+    assert "p" not in frame.columns and "t" not in frame.columns and boot.stats() is None
+    np.testing.assert_array_equal(frame["asl"], est.selection_.statistics["asl"])
+    np.testing.assert_array_equal(frame["boot_z"], est.selection_.statistics["boot_z"])
+    np.testing.assert_array_equal(frame["std_err"], est.selection_.std_errors)
+    assert "bootstrap percentile" in boot.summary()
+    again = NarmaxModel.from_json(boot.to_json())
+    assert again.to_dict() == boot.to_dict() and again.interval == "bootstrap_percentile"
+    np.testing.assert_array_equal(again.statistics["asl"], boot.statistics["asl"])
+
+
+def test_model_files_written_before_the_estimator_was_recorded_still_load():
+    legacy = {"format": "narmax-model", "version": 1, "terms": ["z(n-1)", "u(n-1)"], "coefficients": [0.5, 1.0],
+              "std_errors": [0.01, 0.02], "ci_low": [0.48, 0.96], "ci_high": [0.52, 1.04], "sigma2": 0.04,
+              "dof": 98, "n_inputs": 1, "inputs": ["u"], "output": "z", "alpha": 0.05,
+              "info": {"method": "bootstrap", "n_samples": 100}}
+    model = NarmaxModel.from_dict(legacy)
+    assert model.estimator is None and model.interval == "bootstrap_percentile" and model.statistics is None
+    assert "p" not in model.summary_frame().columns and "unknown" in model.summary()
+    legacy["info"]["method"] = "ttest"
+    model = NarmaxModel.from_dict(legacy)
+    assert model.interval == "t" and {"t", "p"} <= set(model.summary_frame().columns)
+    assert NarmaxModel.from_dict(model.to_dict()).to_dict() == model.to_dict()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import inspect
+import json
 import time
 from typing import Any
 
@@ -197,25 +198,29 @@ class NarmaxRegressor:
 
     def _build_model(self, design: Design, sel: SelectionResult, records: list[Record]) -> NarmaxModel:
         terms = [design.terms[i] for i in sel.selected]
+        fit = sel.fit
         info = {
             "method": sel.method,
             "n_samples": int(sum(r.n_samples for r in records)),
-            "els_iterations": int(sel.fit.iterations),
-            "els_converged": bool(sel.fit.converged),
+            "els_iterations": int(fit.iterations),
+            "els_converged": bool(fit.converged),
         }
         return NarmaxModel(
             terms=terms,
-            coefficients=sel.fit.theta,
+            coefficients=fit.theta,
             std_errors=sel.std_errors,
             ci_low=sel.ci_low,
             ci_high=sel.ci_high,
-            sigma2=sel.fit.sigma2,
-            dof=sel.fit.dof,
+            sigma2=fit.sigma2,
+            dof=fit.dof,
             n_inputs=records[0].n_inputs,
             input_columns=records[0].input_columns,
             output_column=records[0].output_column,
             alpha=float(self.alpha),
             info=info,
+            estimator=fit.estimator,
+            interval=sel.interval,
+            statistics=_term_statistics(sel),
         )
 
     def _check_fitted(self) -> NarmaxModel:
@@ -306,6 +311,8 @@ def fit_result_dict(
             "estimator": sel.fit.estimator,
             "pem_iterations": int(sel.fit.pem_iterations),
         },
+        "interval": sel.interval,
+        "statistics": model.to_dict()["statistics"],
         "equation": model.equation(),
         "fit": model.fit_metrics(records),
         "history": [h.to_dict() for h in sel.history],
@@ -317,9 +324,12 @@ def fit_result_dict(
     return out
 
 
-def _jsonable(v: Any) -> bool:
-    import json
+def _term_statistics(sel: SelectionResult) -> dict[str, np.ndarray]:
+    """The per-term statistics of the selection worth keeping in the model (not the ordering key)."""
+    return {k: np.asarray(v, dtype=float) for k, v in sel.statistics.items() if k != "order"}
 
+
+def _jsonable(v: Any) -> bool:
     try:
         json.dumps(v)
     except (TypeError, ValueError):

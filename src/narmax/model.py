@@ -20,6 +20,13 @@ from .terms import Term, parse_terms
 __all__ = ["NarmaxModel", "Prediction"]
 
 FORMAT_VERSION = 1
+"""Model JSON version.  Files of version 1 without ``estimator`` / ``interval`` / ``statistics`` (written
+before those keys existed) still load: the interval kind is then inferred from the method."""
+
+INTERVALS = ("t", "bootstrap_percentile")
+"""Kinds of interval a model can carry: Student t (Eq. 12) or bootstrap percentile (Eq. 15)."""
+
+_BOOTSTRAP_METHODS = ("bootstrap", "frols+bootstrap")
 
 
 @dataclass
@@ -48,8 +55,8 @@ class NarmaxModel:
     coefficients : ndarray
         θ, one per term.
     std_errors, ci_low, ci_high : ndarray, optional
-        Standard errors and (1 − alpha) intervals (t-based, or bootstrap percentile intervals when
-        the model came from bootstrap detection).
+        Standard errors and (1 − alpha) intervals (t-based, or bootstrap standard errors and
+        percentile intervals when the model came from bootstrap detection: see ``interval``).
     sigma2 : float
         Prediction-error variance σ̂² (Eq. 10).
     dof : int
@@ -61,6 +68,13 @@ class NarmaxModel:
         Level of the intervals.
     info : dict
         Anything else worth keeping (ELS iterations, method, …); JSON-serialisable.
+    estimator : {"ls", "els", "pem"}, optional
+        The estimator that produced the coefficients (None: unknown, e.g. a model written by hand).
+    interval : {"t", "bootstrap_percentile"}, default "t"
+        Kind of ``std_errors`` / ``ci_low`` / ``ci_high``.  Student t statistics (t, p) are shown only
+        for ``"t"``; a bootstrap model shows the bootstrap statistics of ``statistics`` instead.
+    statistics : dict of str to ndarray, optional
+        Per-term statistics of the structure detection (``boot_z``, ``asl``, ``t``, ``p_value`` …).
     """
 
     terms: list[Term]
@@ -75,6 +89,9 @@ class NarmaxModel:
     output_column: str = "z"
     alpha: float = 0.05
     info: dict[str, Any] = field(default_factory=dict)
+    estimator: str | None = None
+    interval: str = "t"
+    statistics: dict[str, np.ndarray] | None = None
 
     def __post_init__(self) -> None:
         self.terms = parse_terms(self.terms)
@@ -88,6 +105,16 @@ class NarmaxModel:
                 if v.shape != self.coefficients.shape:
                     raise NarmaxError(f"{name} has {v.shape[0]} entries for {len(self.terms)} terms")
                 setattr(self, name, v)
+        if self.interval not in INTERVALS:
+            raise NarmaxError(f"interval must be one of {', '.join(INTERVALS)}; got {self.interval!r}")
+        if self.statistics is not None:
+            stats_ = {}
+            for name, v in self.statistics.items():
+                v = np.array([np.nan if x is None else x for x in v], dtype=float)
+                if v.shape != self.coefficients.shape:
+                    raise NarmaxError(f"statistic {name!r} has {v.shape[0]} entries for {len(self.terms)} terms")
+                stats_[str(name)] = v
+            self.statistics = stats_
         allowed = set(input_names_for(self.n_inputs)) | {"z", "e"}
         for t in self.terms:
             if t.signals - allowed:
@@ -120,8 +147,13 @@ class NarmaxModel:
             raise NarmaxError(f"term {str(t)!r} is not in the model") from None
 
     def stats(self) -> ParameterStats | None:
-        """t statistics of the coefficients from the standard errors (None without them)."""
-        if self.std_errors is None or self.dof <= 0:
+        """t statistics of the coefficients from the standard errors.
+
+        None without standard errors, and for bootstrap models (``interval="bootstrap_percentile"``):
+        Student t p values of bootstrap standard errors are not what the selection tested; see
+        :attr:`statistics` for the bootstrap statistics it computed.
+        """
+        if self.std_errors is None or self.dof <= 0 or self.interval != "t":
             return None
         return parameter_stats(self.coefficients, np.diag(self.std_errors**2), self.dof, self.alpha)
 
@@ -208,11 +240,20 @@ class NarmaxModel:
 
     # ------------------------------------------------------------------ reports
     def summary_frame(self) -> pd.DataFrame:
-        """Coefficient table: estimate, std error, t, p, interval bounds (one row per term)."""
+        """Coefficient table, one row per term.
+
+        t intervals: estimate, std error, t, p, interval bounds.  Bootstrap intervals: estimate,
+        bootstrap std error, the bootstrap statistics of the selection (``boot_z`` = |θ|/sd*, ``asl`` =
+        achieved significance level) when known, percentile interval bounds — no Student t p values.
+        """
         st = self.stats()
         data: dict[str, Any] = {"coef": self.coefficients}
         if st is not None:
             data |= {"std_err": st.std_errors, "t": st.t_values, "p": st.p_values}
+        elif self.std_errors is not None:
+            data["std_err"] = self.std_errors
+        if self.interval != "t" and self.statistics:
+            data |= {k: self.statistics[k] for k in ("boot_z", "asl") if k in self.statistics}
         if self.ci_low is not None and self.ci_high is not None:
             lo, hi = f"[{self.alpha / 2:.3f}", f"{1 - self.alpha / 2:.3f}]"
             data |= {lo: self.ci_low, hi: self.ci_high}
@@ -229,6 +270,7 @@ class NarmaxModel:
             ("Terms", str(self.n_terms)),
             ("Residual dof", str(self.dof)),
             ("sigma^2", f"{self.sigma2:.6g}"),
+            ("Estimator", self.estimator or "unknown"),
         ]
         for key in ("method", "n_samples", "els_iterations", "els_converged"):
             if key in self.info:
@@ -237,6 +279,8 @@ class NarmaxModel:
             left = f"{meta[i][0] + ':':<16}{meta[i][1]:<23}"
             right = f"{meta[i + 1][0] + ':':<16}{meta[i + 1][1]}" if i + 1 < len(meta) else ""
             lines.append(left + right)
+        kind = "Student t" if self.interval == "t" else "bootstrap percentile (std_err: bootstrap; no t / p)"
+        lines.append(f"{'Intervals:':<16}{100 * (1 - self.alpha):g}% {kind}")
         lines.append("-" * width)
         lines.append(frame.to_string(float_format=lambda v: f"{v: .5g}"))
         lines.append("=" * width)
@@ -299,6 +343,11 @@ class NarmaxModel:
             "output": self.output_column,
             "alpha": float(self.alpha),
             "info": self.info,
+            "estimator": self.estimator,
+            "interval": self.interval,
+            "statistics": None if self.statistics is None else {
+                k: [None if np.isnan(x) else float(x) for x in v] for k, v in self.statistics.items()
+            },
         }
 
     @classmethod
@@ -311,6 +360,14 @@ class NarmaxModel:
             raise NarmaxError("model JSON needs 'terms' and 'coefficients'") from None
         inputs = data.get("inputs") or []
         n_inputs = int(data.get("n_inputs", len(inputs) or 1))
+        info = dict(data.get("info", {}))
+        interval = data.get("interval")
+        if interval is None:  # written before the interval kind was recorded
+            method = data.get("method") or info.get("method")
+            interval = "bootstrap_percentile" if method in _BOOTSTRAP_METHODS else "t"
+        estimator = data.get("estimator")
+        if estimator is None and isinstance(data.get("els"), dict):  # a `narmax fit` JSON
+            estimator = data["els"].get("estimator")
         return cls(
             terms=terms,
             coefficients=np.asarray(coefs, dtype=float),
@@ -323,7 +380,10 @@ class NarmaxModel:
             input_columns=tuple(inputs),
             output_column=data.get("output", "z"),
             alpha=float(data.get("alpha", 0.05)),
-            info=dict(data.get("info", {})),
+            info=info,
+            estimator=estimator,
+            interval=interval,
+            statistics=data.get("statistics"),
         )
 
     def to_json(self, **kwargs) -> str:
