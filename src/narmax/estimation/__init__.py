@@ -11,8 +11,8 @@ Where things live (each module has one job; every import points down this list):
 ``sandwich``                      the ELS covariance that accounts for the estimated noise regressors
 ``bootstrap_kernel``              all bootstrap re-estimates in one blocked product
 ``results``                       typed public results naming their estimator (``ELSResult``, ``PEMResult``)
-``fits``                          sub-model fits with one interface (``SubsetFit``, ``PemFit``)
-``pem``                           the prediction-error (Gauss–Newton) fit, burn-in rows
+``fits``                          the interface of sub-model fits; the ELS fit ``SubsetFit``
+``pem``                           the prediction-error (Gauss–Newton) fit ``pem_fit``, its ``PemFit``, burn-in
 ``cache``                         ``FitCache``: cold fits shared explicitly between fitters
 ``submodel``                      ``SubsetFitter``: compressed coordinates, and which estimator runs when
 ``els``                           ``extended_least_squares``, the core entry point
@@ -22,8 +22,9 @@ Where things live (each module has one job; every import points down this list):
 from .cache import FitCache
 from .els import extended_least_squares
 from .els_loop import ConvergenceWarning, stalled
-from .fits import PemFit, SubModelFit, SubsetFit
+from .fits import SubModelFit, SubsetFit
 from .lstsq import LSFit, lstsq_qr
+from .pem import PemFit
 from .results import ELSResult, EstimationResult, PEMResult
 from .statistics import ParameterStats, check_alpha, parameter_stats
 from .submodel import SubsetFitter

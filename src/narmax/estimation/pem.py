@@ -8,15 +8,18 @@ pieces, and why each is there, are described in ``docs/estimation.md``:
 
 * :class:`_ErrorRecursion` — ε(θ) set up once per fit (compiled recursion over the noise terms);
 * :func:`burn_in_mask` — the start-up rows left out of the criterion;
-* :func:`pem_fit` — the Gauss–Newton iteration with step halving and a stable start.
+* :func:`pem_fit` — the Gauss–Newton iteration with step halving and a stable start;
+* :class:`PemFit` — its result, with the interface of :class:`~narmax.estimation.fits.SubModelFit`
+  (covariance, bootstrap replicates, score tests, warm starts).
 
-The score test of a candidate term is ``PemFit.partial_f`` (:mod:`narmax.estimation.fits`); which
-start a fit gets, and when structure detection switches to this estimator, is the sub-model
+Which start a fit gets, and when structure detection switches to this estimator, is the sub-model
 fitter's business (:mod:`narmax.estimation.submodel`, :mod:`narmax.estimation.switch`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -25,11 +28,14 @@ import scipy.linalg
 from ..errors import RankDeficientError
 from ..recursion import _compile_feedback, _recurse
 from ..regressors import Design
+from .bootstrap_kernel import IndexBlocks, blocked_product, index_blocks
 from .els_loop import divergence_error, divergence_limit
 from .error_filter import filter_coefficients, filtered, prediction_errors, spectral_radius
-from .fits import PemFit
+from .fits import SubModelFit
+from .lstsq import unscaled_covariance
+from .results import PEMResult
 
-__all__ = ["pem_fit", "burn_in_mask", "PEM_STEP_TOL", "PEM_MAX_ITER", "BURN_IN_DECAY"]
+__all__ = ["PemFit", "pem_fit", "burn_in_mask", "PEM_STEP_TOL", "PEM_MAX_ITER", "BURN_IN_DECAY"]
 
 
 PEM_STEP_TOL = 0.05
@@ -39,6 +45,232 @@ either stop early on a flat valley or iterate for nothing)."""
 
 PEM_MAX_ITER = 30
 """Gauss–Newton iterations of :func:`pem_fit` when the caller's ELS limit is larger."""
+
+@dataclass(eq=False, kw_only=True)
+class PemFit(SubModelFit):
+    """Prediction-error (Gauss–Newton) fit of a sub-model (:func:`narmax.estimation.pem.pem_fit`).
+
+    ``residuals`` are the one-step prediction errors on the criterion's rows (zero on the burn-in
+    rows; ``eps_in`` has them on all rows), ``changes`` each step's size in standard errors.
+
+    Attributes
+    ----------
+    r : ndarray, shape (k, k)
+        Upper Cholesky factor of Ψ̃ᵀΨ̃, so ``unscaled_covariance()`` is (Ψ̃ᵀΨ̃)⁻¹.
+    g : ndarray, shape (n_rows, k)
+        Ψ̃ = −∂ε/∂θ at the estimate (zero outside ``keep``).
+    lags, a : ndarray
+        The error filter of Ψ̃ (:func:`narmax.estimation.error_filter.filter_coefficients`), reused
+        by score tests.
+    keep : ndarray of bool or None
+        Rows of the criterion (None: all).
+    """
+
+    r: np.ndarray
+    g: np.ndarray
+    lags: np.ndarray
+    a: np.ndarray
+    keep: np.ndarray | None = None
+
+    @property
+    def estimator(self) -> str:
+        """``"pem"``."""
+        return "pem"
+
+    def unscaled_covariance(self) -> np.ndarray:
+        """(Ψ̃ᵀΨ̃)⁻¹ from the Cholesky factor."""
+        return unscaled_covariance(self.r, np.arange(self.k))
+
+    def asymptotic_unscaled_covariance(self, fitter: Any) -> np.ndarray:
+        """(Ψ̃ᵀΨ̃)⁻¹: already the asymptotic covariance of a prediction-error estimate."""
+        return self.unscaled_covariance()
+
+    @property
+    def excluded_rows(self) -> int:
+        """Burn-in rows left out of the criterion."""
+        return 0 if self.keep is None else int((~self.keep).sum())
+
+    def explicit_q(self, fitter: Any) -> np.ndarray:
+        """Orthonormal factor of Ψ̃ (n_rows × k): Ψ̃R⁻¹."""
+        return scipy.linalg.solve_triangular(self.r, self.g.T, trans="T", check_finite=False).T
+
+    # ------------------------------------------------------------------ bootstrap
+    def resampling_population(self) -> np.ndarray:
+        """The prediction errors of the criterion's rows, laid out over all rows for resampling.
+
+        Burn-in rows (outside ``keep``) carry no error; they are filled cyclically with the kept
+        rows' errors so that uniform row indices draw (almost uniformly) from the kept errors only.
+        """
+        if self.keep is None or self.keep.all():
+            return self.residuals
+        kept = self.residuals[self.keep]
+        return np.resize(kept, self.residuals.shape[0])
+
+    def resampled_product(
+        self, fitter: Any, e: np.ndarray, idx: np.ndarray | IndexBlocks, block_rows: int = 4096, workers: int = 1
+    ) -> np.ndarray:
+        """``R⁻ᵀ Ψ̃ᵀ E*`` (shape (k, B)): the product of the orthonormal factor of Ψ̃ with the replicates.
+
+        Parameters
+        ----------
+        fitter : SubsetFitter
+            The fitter of the design.
+        e : ndarray, shape (N,)
+            Values to resample.
+        idx : ndarray (N, B) or list of (int, int, ndarray)
+            Resampling indices, or fixed column blocks of them.
+        block_rows : int, default 4096
+            Rows per gathered block.
+        workers : int, default 1
+            Threads.
+        """
+        blocks = index_blocks(idx)
+        if self.k == 0:
+            return np.zeros((0, blocks[-1][1]))
+        e = np.ascontiguousarray(e, dtype=float)
+        out = blocked_product(self.g, e, blocks, block_rows, workers)
+        return scipy.linalg.solve_triangular(self.r, out, trans="T", check_finite=False)
+
+    def replicate_deviations(
+        self,
+        fitter: Any,
+        e: np.ndarray,
+        idx: np.ndarray | IndexBlocks,
+        block_rows: int = 4096,
+        workers: int = 1,
+        *,
+        linearized: bool = False,
+    ) -> np.ndarray:
+        """Linearised re-estimates (Ψ̃ᵀΨ̃)⁻¹Ψ̃ᵀε*_b of every replicate (k × B).
+
+        Parameters
+        ----------
+        fitter : SubsetFitter
+            The fitter of the design.
+        e : ndarray, shape (N,)
+            Values to resample.
+        idx : ndarray (N, B) or list of (int, int, ndarray)
+            Resampling indices, or fixed column blocks of them.
+        block_rows : int, default 4096
+            Rows per gathered block.
+        workers : int, default 1
+            Threads.
+        linearized : bool, default False
+            Ignored: a prediction-error fit's replicates are always the linearised re-estimates.
+        """
+        qtf = self.resampled_product(fitter, e, idx, block_rows, workers)
+        return scipy.linalg.solve_triangular(self.r, qtf, check_finite=False)
+
+    # ------------------------------------------------------------------ candidates
+    def covers(self, candidates: Sequence[int]) -> bool:
+        """True: score tests filter any candidate column directly."""
+        return True
+
+    def with_candidates(self, fitter: Any, candidates: Sequence[int]) -> PemFit:
+        """Itself: score tests need no compressed candidates."""
+        return self
+
+    def partial_f(self, fitter: Any, candidates: Sequence[int]) -> tuple[np.ndarray, int]:
+        """Score (Lagrange-multiplier) F of adding each candidate: the partial F of least squares with Ψ̃ for Ψ.
+
+        The candidate's gradient column is its regressor (built from the fit's prediction errors)
+        filtered by the fit's error filter; F = (wᵀε̂)² / (‖w‖² σ̂²₊) with w that column's part outside
+        span(Ψ̃) and σ̂²₊ the variance after the corresponding Gauss–Newton step.
+
+        Returns
+        -------
+        F : ndarray
+            One value per candidate (NaN when it depends linearly on the model).
+        dof : int
+            N − k − 1 (criterion rows).
+        """
+        design = fitter.design
+        cand = np.asarray(candidates, dtype=int)
+        x = filtered(design, design.matrix(self.eps_in, cand), self.lags, self.a, self.keep)
+        k = self.k
+        dof = self.dof - 1
+        eps = self.residuals
+        col2 = np.einsum("ij,ij->j", x, x)
+        xe = x.T @ eps
+        if k:
+            # w = x − G(GᵀG)⁻¹Gᵀx without forming it: ‖w‖² = ‖x‖² − ‖R⁻ᵀGᵀx‖², wᵀε = xᵀε − (R⁻ᵀGᵀx)ᵀ(R⁻ᵀGᵀε)
+            a = scipy.linalg.solve_triangular(self.r, self.g.T @ x, trans="T", check_finite=False)
+            b = scipy.linalg.solve_triangular(self.r, self.g.T @ eps, trans="T", check_finite=False)
+            nrm2 = col2 - np.einsum("ij,ij->j", a, a)
+            gv = xe - a.T @ b
+        else:
+            nrm2, gv = col2, xe
+        ok = np.isfinite(nrm2) & (nrm2 > 1e-8 * np.maximum(col2, np.finfo(float).tiny))
+        drss = np.where(ok, gv * gv / np.where(ok, nrm2, 1.0), 0.0)
+        out = np.full(cand.size, np.nan)
+        new_rss = np.maximum(self.rss - drss, np.finfo(float).tiny)
+        out[ok] = drss[ok] / (new_rss[ok] / dof)
+        return out, dof
+
+    # ------------------------------------------------------------------ warm starts
+    def is_precise(self, tol: float) -> bool:
+        """True: Gauss–Newton runs to its own convergence test at every step."""
+        return True
+
+    def can_refit(self, cols: Sequence[int], extra: Sequence[int] = ()) -> bool:
+        """False: an ELS iteration cannot start from a prediction-error fit."""
+        return False
+
+    def start_for_added_terms(self) -> PemFit:
+        """Itself: a model with a new term starts from this estimate, the new coefficient at zero."""
+        return self
+
+    def pem_start(self, cols: Sequence[int]) -> np.ndarray | None:
+        """Start of a prediction-error fit of ``cols`` from this fit (None for an empty fit).
+
+        Terms of this fit that are dropped are projected out through its Gauss–Newton quadratic model:
+        θ_S = θ̂_S + (Ψ̃_SᵀΨ̃_S)⁻¹ Ψ̃_SᵀΨ̃_R θ̂_R (S kept, R dropped) — the exact minimiser of the
+        linearised criterion with θ_R = 0, so the fit itself needs one or two steps.  New terms start
+        at zero.
+        """
+        if not self.k:
+            return None
+        where = {int(c): i for i, c in enumerate(self.cols)}
+        kept = [where[int(c)] for c in cols if int(c) in where]
+        in_cols = set(int(c) for c in cols)
+        dropped = [i for i in range(self.k) if int(self.cols[i]) not in in_cols]
+        theta_s = self.theta[kept].copy()
+        if dropped and kept:
+            gram = self.r.T @ self.r  # Ψ̃ᵀΨ̃
+            try:
+                theta_s += np.linalg.solve(gram[np.ix_(kept, kept)], gram[np.ix_(kept, dropped)] @ self.theta[dropped])
+            except np.linalg.LinAlgError:  # pragma: no cover - the kept block of a full-rank Gram is regular
+                pass
+        value = dict(zip((int(self.cols[i]) for i in kept), theta_s, strict=True))
+        return np.array([value.get(int(c), 0.0) for c in cols])
+
+    # ------------------------------------------------------------------ result
+    def to_result(self, fitter: Any, els_iterations: int = 0, els_changes: Sequence[float] = ()) -> PEMResult:
+        """The public :class:`~narmax.estimation.results.PEMResult` of this fit.
+
+        Parameters
+        ----------
+        fitter : SubsetFitter
+            The fitter of the design.
+        els_iterations : int, default 0
+            ELS refits made before the hand-over to prediction error.
+        els_changes : sequence of float
+            Their relative residual changes.
+        """
+        return PEMResult(
+            self.cols.copy(),
+            self.theta.copy(),
+            self.residuals.copy(),
+            self.g,
+            self.r.copy(),
+            int(els_iterations),
+            self.converged,
+            list(els_changes),
+            pem_iterations=self.iterations,
+            pem_changes=list(self.changes),
+            excluded_rows=self.excluded_rows,
+        )
+
 
 _RANK_RTOL = 1e-7
 """Smallest pivot of the Cholesky factor of the column-scaled GᵀG (unit diagonal) before a column

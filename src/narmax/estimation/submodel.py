@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
-from collections.abc import Sequence
 
 import numpy as np
 import scipy.linalg
@@ -44,9 +43,9 @@ from ..recursion import design_prediction_errors
 from ..regressors import Design, _term_column, record_signals
 from .cache import FitCache
 from .els_loop import divergence_limit, els_loop, warn_not_converged
-from .fits import PemFit, SubModelFit, SubsetFit
+from .fits import SubModelFit, SubsetFit
 from .lstsq import check_full_rank, numerical_rank
-from .pem import PEM_MAX_ITER, PEM_STEP_TOL, burn_in_mask, pem_fit
+from .pem import PEM_MAX_ITER, PEM_STEP_TOL, PemFit, burn_in_mask, pem_fit
 from .results import ELSResult, PEMResult
 from .switch import check_estimator, els_stall_window, hands_over, raises_on_divergence
 
@@ -579,25 +578,6 @@ class SubsetFitter:
         return self._coarse
 
     # ------------------------------------------------------------------ results
-    def partial_f(self, fit: SubModelFit, candidates: Sequence[int]) -> tuple[np.ndarray, int]:
-        """Partial F (score F for a prediction-error fit) of adding each candidate to ``fit``.
-
-        Parameters
-        ----------
-        fit : SubsetFit or PemFit
-            The sub-model.
-        candidates : sequence of int
-            Design columns.
-
-        Returns
-        -------
-        F : ndarray
-            One value per candidate (NaN for a candidate linearly dependent on the model).
-        dof : int
-            Denominator degrees of freedom.
-        """
-        return fit.partial_f(self, candidates)
-
     def result(self, fit: SubModelFit) -> ELSResult | PEMResult:
         """The public result of a sub-model fit (:class:`ELSResult` or :class:`PEMResult`).
 
