@@ -80,6 +80,10 @@ def test_result_records_history_and_statistics(s3):
     assert res.elapsed_s > 0
     assert res.info["els_iterations"] >= 1 and res.info["els_converged"]
     assert res.info["n_bootstrap"] == 100
+    # typed info: the common fields are attributes, the method's own entries sit in details
+    assert res.info.method == "bootstrap" and res.info.details["n_bootstrap"] == 100
+    assert res.info.estimator == res.fit.estimator == "els" and res.info.alpha == 0.05
+    assert res.info.to_dict()["seed_entropy"] == res.info["seed_entropy"]
     assert res.history, "elimination must record its steps"
     for h in res.history:
         assert {"step", "action", "removed", "added", "statistic", "statistic_name", "n_terms",
@@ -182,6 +186,13 @@ def test_linearised_bootstrap_equals_its_per_replicate_formula(s3):
     np.testing.assert_allclose(fast, loop, rtol=1e-7, atol=1e-10)
 
 
+def test_refit_bootstrap_option_still_selects_the_truth(s1_designs):
+    design, truth = s1_designs[0]
+    res = select_structure(design, "bootstrap", noise_regressors="refit", n_bootstrap=40)
+    assert selected_names(design, res) == truth and res.info["noise_regressors"] == "refit"
+    assert res.interval == "bootstrap_percentile" and res.info.estimator == res.fit.estimator == "ls"
+
+
 def test_pem_gradient_is_the_derivative_of_the_prediction_errors(s3):
     design, _ = s3
     fitter = SubsetFitter(design)
@@ -229,6 +240,8 @@ def test_f_thresholds_are_the_f_quantiles_and_f_out_never_exceeds_f_in(s3):
     changes = [h for h in res.history if h.action in ("add", "remove")]
     assert changes
     for h in changes:
+        assert list(h.to_dict()) == ["step", "action", "removed", "added", "statistic", "statistic_name",
+                                     "threshold", "n_terms", "els_iterations"]
         assert h.threshold == pytest.approx(stats.f.isf(0.2, 1, design.n_rows - h.n_terms), rel=1e-12)
         assert (h.statistic >= h.threshold) if h.action == "add" else (h.statistic < h.threshold)
 
