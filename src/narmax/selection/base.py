@@ -29,7 +29,7 @@ from ..estimation import FitCache, check_alpha
 from ..parallel import single_threaded_blas
 from ..regressors import Design
 from ..terms import Term
-from .registry import _METHODS, get_method, method_names, register_method
+from .registry import _METHODS, get_method, method_names, register_method  # noqa: F401  (_METHODS: re-exported)
 from .results import SelectionResult, t_intervals
 
 __all__ = [
@@ -39,7 +39,6 @@ __all__ = [
     "method_names",
     "t_intervals",
     "resolve_forced",
-    "_METHODS",
 ]
 
 

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import ParameterError
 from ..estimation import ELSResult, PEMResult, parameter_stats
 from ..regressors import Design
 from ..terms import Term
@@ -214,7 +215,7 @@ class SelectionResult:
             self.info = SelectionInfo.from_dict(self.info)
         self.history = [h if isinstance(h, HistoryStep) else HistoryStep(**h) for h in self.history]
         if self.interval not in INTERVALS:
-            raise ValueError(f"interval must be one of {', '.join(INTERVALS)}; got {self.interval!r}")
+            raise ParameterError(f"interval must be one of {', '.join(INTERVALS)}; got {self.interval!r}")
 
     @property
     def els(self) -> ELSResult | PEMResult:
