@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from ...errors import NarmaxError, ParameterError
+from ...estimation import FitCache
 from ...parallel import single_threaded_blas
 from ...regressors import Design
 from ...selection import select_structure
@@ -37,7 +38,7 @@ def _peak_rss_mb() -> float:
 
 
 def _run_method(
-    design: Design, method: str, arg: Mapping[str, Any], seed: TaskSeed, truth: Sequence[str]
+    design: Design, method: str, arg: Mapping[str, Any], seed: TaskSeed, truth: Sequence[str], cache: FitCache
 ) -> tuple[dict[str, Any], float]:
     options = dict(arg["method_options"].get(method, {}))
     t0 = time.perf_counter()
@@ -50,6 +51,7 @@ def _run_method(
                 alpha=arg["alpha"],
                 n_bootstrap=arg["n_bootstrap"],
                 seed=seed.seed_sequence(),
+                cache=cache,
                 **options,
             )
         except ParameterError:
@@ -63,9 +65,9 @@ def _run_method(
         out = {
             "outcome": classify_structure(terms, truth).verdict,
             "terms": terms,
-            "coefficients": [float(c) for c in sel.els.theta],
-            "els_iterations": int(sel.els.iterations),
-            "els_converged": bool(sel.els.converged),
+            "coefficients": [float(c) for c in sel.fit.theta],
+            "els_iterations": int(sel.fit.iterations),
+            "els_converged": bool(sel.fit.converged),
             "steps": len(sel.history),
         }
     out["warnings"] = messages[:5]
@@ -112,11 +114,12 @@ def realization_task(arg: Mapping[str, Any]) -> dict[str, Any]:
         t_sim = time.perf_counter()
         truth = [_canonical_term(t) for t in terms]
         design = Design(_candidate_set(arg["candidates"]).terms, record)
+        cache = FitCache()  # the methods of one realization share their cold fits (identical computations)
         t_design = time.perf_counter()
         methods: dict[str, Any] = {}
         method_s: dict[str, float] = {}
         for method in arg["methods"]:
-            methods[method], method_s[method] = _run_method(design, method, arg, method_seed, truth)
+            methods[method], method_s[method] = _run_method(design, method, arg, method_seed, truth, cache)
     return {
         "snr_db": arg["snr_db"],
         "n": int(arg["n"]),
