@@ -17,7 +17,7 @@ import importlib
 import importlib.util
 from typing import Any
 
-__version__ = "0.1.0"
+from ._version import __version__  # noqa: F401  (re-exported: narmax.__version__)
 
 #: Public name -> submodule that defines it.  One line per name: a new export is a one-line addition.
 _EXPORTS: dict[str, str] = {

@@ -15,7 +15,7 @@ import importlib
 
 import click
 
-from .. import __version__
+from .._version import __version__
 from ..errors import NarmaxError
 
 __all__ = ["main", "cli", "COMMANDS", "LazyGroup"]

@@ -277,7 +277,7 @@ class MonteCarloConfig:
 
 
 def _narmax_version() -> str:
-    from ... import __version__
+    from ..._version import __version__
 
     return __version__
 
