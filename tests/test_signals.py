@@ -11,7 +11,9 @@ from narmax.errors import DataError, ParameterError
 from narmax.systems.signals import (
     add_noise_snr,
     as_generator,
+    check_snr,
     crest_factor,
+    fresh_seed_sequence,
     multisine,
     realised_snr_db,
     uniform_white,
@@ -32,6 +34,34 @@ def test_as_generator_accepts_seed_sequence_and_generator():
 def test_as_generator_rejects_missing_or_bad_sources(bad):
     with pytest.raises(ParameterError):
         as_generator(bad)
+
+
+def test_fresh_seed_sequence_copies_and_ignores_earlier_spawns():
+    parent = np.random.SeedSequence([7, 3])
+    first = fresh_seed_sequence(parent).spawn(2)
+    parent.spawn(5)  # the caller's own spawns must not shift the realization's streams
+    again = fresh_seed_sequence(parent).spawn(2)
+    assert [c.generate_state(2).tolist() for c in first] == [c.generate_state(2).tolist() for c in again]
+    assert fresh_seed_sequence(parent) is not parent
+    assert fresh_seed_sequence(4).generate_state(3).tolist() == np.random.SeedSequence(4).generate_state(3).tolist()
+    assert fresh_seed_sequence(np.int64(4)).entropy == 4
+
+
+@pytest.mark.parametrize("bad", [None, -1, 1.5, "x", True])
+def test_fresh_seed_sequence_rejects_missing_or_bad_seeds(bad):
+    with pytest.raises(ParameterError, match="seed must be"):
+        fresh_seed_sequence(bad)
+
+
+def test_check_snr():
+    assert check_snr(None) is None
+    assert check_snr(10) == 10.0 and isinstance(check_snr(10), float)
+    assert check_snr(np.float32(-5.0)) == -5.0
+    with pytest.raises(ParameterError, match="None"):
+        check_snr(None, allow_none=False)
+    for bad in (float("inf"), float("nan"), "loud", [1.0]):
+        with pytest.raises(ParameterError, match="snr_db"):
+            check_snr(bad)
 
 
 # ----------------------------------------------------------------------------- uniform white

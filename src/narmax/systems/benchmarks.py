@@ -52,7 +52,7 @@ import numpy as np
 
 from ..data import Record
 from ..errors import DataError, ParameterError
-from .aeroelastic import _check_snr
+from .signals import check_snr
 
 __all__ = [
     "Realization",
@@ -387,7 +387,7 @@ class PolynomialBenchmark(KnownSystem):
             On an invalid seed or SNR.
         """
         n = _check_n(n, self.min_samples)
-        snr = _check_snr(snr_db)
+        snr = check_snr(snr_db)
         ss_input, ss_noise = _seed_sequence(seed).spawn(2)
         u = self._input(n, np.random.default_rng(ss_input))
         w = np.random.default_rng(ss_noise).standard_normal(n)

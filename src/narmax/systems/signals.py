@@ -10,6 +10,8 @@ signal, and the global NumPy random state is never used.
 * :func:`multisine` — the flight-test input (Sec. VII): a multisine in 3–35 Hz lasting 26 s,
   generated at 400 Hz and decimated by 2 to 200 Hz.
 * :func:`add_noise_snr` — Gaussian white output noise at an exactly realised signal-to-noise ratio.
+* :func:`check_snr` and :func:`fresh_seed_sequence` — the SNR and seed arguments every simulator
+  (:mod:`narmax.systems.aeroelastic`, :mod:`narmax.systems.benchmarks`) validates the same way.
 """
 
 from __future__ import annotations
@@ -25,6 +27,8 @@ from ..errors import DataError, ParameterError
 __all__ = [
     "RandomSource",
     "as_generator",
+    "fresh_seed_sequence",
+    "check_snr",
     "uniform_white",
     "multisine",
     "MultisineSignal",
@@ -72,6 +76,71 @@ def as_generator(rng: RandomSource | None, *, what: str = "this function") -> np
     if rng < 0:
         raise ParameterError(f"seed of {what} must be a non-negative integer, got {rng}")
     return np.random.default_rng(np.random.SeedSequence(int(rng)))
+
+
+def fresh_seed_sequence(seed: int | np.random.SeedSequence) -> np.random.SeedSequence:
+    """The seed of one simulated realization, as a new :class:`numpy.random.SeedSequence`.
+
+    Simulators spawn their input and noise streams from the returned sequence.  A SeedSequence
+    argument is copied (same entropy, spawn key and pool size), so the streams do not depend on
+    children the caller may already have spawned from it.
+
+    Parameters
+    ----------
+    seed : int or numpy.random.SeedSequence
+        A non-negative integer (``SeedSequence(seed)``) or a seed sequence.
+
+    Returns
+    -------
+    numpy.random.SeedSequence
+        A sequence nobody has spawned from.
+
+    Raises
+    ------
+    ParameterError
+        For ``None``, booleans, negative or non-integer numbers and other types (a realization
+        needs an explicit seed to be reproducible).
+    """
+    if isinstance(seed, np.random.SeedSequence):
+        return np.random.SeedSequence(seed.entropy, spawn_key=seed.spawn_key, pool_size=seed.pool_size)
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise ParameterError(f"seed must be a non-negative integer or a SeedSequence, got {seed!r}")
+    return np.random.SeedSequence(int(seed))
+
+
+def check_snr(snr_db: object, *, allow_none: bool = True) -> float | None:
+    """Validate a signal-to-noise ratio in dB.
+
+    Parameters
+    ----------
+    snr_db : float or None
+        The SNR; ``None`` means noise-free data where ``allow_none`` is true.
+    allow_none : bool, default True
+        Accept ``None``.
+
+    Returns
+    -------
+    float or None
+        The SNR as a float (``None`` passed through).
+
+    Raises
+    ------
+    ParameterError
+        If ``snr_db`` is not a number, is not finite, or is ``None`` while ``allow_none`` is false.
+    """
+    hint = "use snr_db=None for noise-free data" if allow_none else "omit the noise for a noise-free signal"
+    if snr_db is None:
+        if allow_none:
+            return None
+        raise ParameterError(f"snr_db must be a finite number of dB, got None ({hint})")
+    try:
+        snr = float(snr_db)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        what = "a finite number of dB or None" if allow_none else "a finite number of dB"
+        raise ParameterError(f"snr_db must be {what}, got {snr_db!r}") from None
+    if not np.isfinite(snr):
+        raise ParameterError(f"snr_db must be finite, got {snr_db!r} ({hint})")
+    return snr
 
 
 def _check_count(n: object, name: str = "n", minimum: int = 1) -> int:
@@ -337,14 +406,8 @@ def add_noise_snr(y: np.ndarray, snr_db: float, *, rng: RandomSource) -> tuple[n
     DataError
         If ``y`` is not a finite 1-D signal of at least 2 samples with non-zero variance.
     """
-    try:
-        snr = float(snr_db)
-    except (TypeError, ValueError):
-        raise ParameterError(f"snr_db must be a finite number of dB, got {snr_db!r}") from None
-    if not np.isfinite(snr):
-        raise ParameterError(
-            f"snr_db must be finite, got {snr_db!r} (omit the noise for a noise-free signal)"
-        )
+    snr = check_snr(snr_db, allow_none=False)
+    assert snr is not None  # allow_none=False never returns None
     y = np.asarray(y, dtype=float)
     if y.ndim != 1 or y.size < 2:
         raise DataError(f"add_noise_snr needs a 1-D signal of at least 2 samples, got shape {y.shape}")
