@@ -410,7 +410,7 @@ def test_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_benchmark_systems() -> None:
-    assert system_names() == ["aeroelastic", "billings", "poly-a", "poly-b"]
+    assert system_names() == ["additive-tanh", "aeroelastic", "billings", "poly-a", "poly-b", "poly-d"]
     assert get_system("poly-c") is get_system("billings")
     with pytest.raises(ParameterError, match="unknown system"):
         get_system("pendulum")
