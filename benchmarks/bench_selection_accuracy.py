@@ -1,15 +1,18 @@
 """Structure-detection accuracy: exact / over / under rates per method on systems of known structure.
 
-Systems (issue 3; ``narmax.selection._known_systems``):
+Systems (``narmax.systems.benchmarks``; S1–S4 are their labels in docs/selection.md):
 
-S1  z(n) = 0.2z(n−1) + 0.1z(n−1)u(n−1) + 0.9u(n−2) + e(n), u ~ U(−1,1), e ~ N(0, 0.05²), N = 1000,
-    candidates ``poly:nu=2,nz=2,ne=0,degree=2,umin=1`` (15 terms)
-S2  z(n) = −0.605z(n−1) − 0.163z(n−2)² + 0.588u(n−1) − 0.24u(n−2) + e(n), u ~ U(−1,1),
-    e ~ N(0, 0.1²), N = 500, candidates ``poly:nu=2,nz=2,ne=0,degree=3,umin=1`` (35 terms)
-S3  Billings' NARMAX example (noise terms), N = 2000, ``poly:nu=2,nz=2,ne=2,degree=2,umin=1`` (28)
-S4  z(n) = 0.5z(n−1) − 0.3z(n−3) + 0.6u(n−1) + 0.4u(n−2)z(n−2) − 0.35u(n−4)³ + e(n), u ~ U(−1,1),
-    e ~ N(0, 0.1²), N = 500, ``poly:nu=4,nz=4,ne=0,degree=3,umin=1`` (165 terms, 331 residual dof)
+poly-a (S1)  z(n) = 0.2z(n−1) + 0.1z(n−1)u(n−1) + 0.9u(n−2) + e(n), u ~ U(−1,1), e ~ N(0, 0.05²),
+             N = 1000, candidates ``poly:nu=2,nz=2,ne=0,degree=2,umin=1`` (15 terms)
+poly-b (S2)  z(n) = −0.605z(n−1) − 0.163z(n−2)² + 0.588u(n−1) − 0.24u(n−2) + e(n), u ~ U(−1,1),
+             e ~ N(0, 0.1²), N = 500, candidates ``poly:nu=2,nz=2,ne=0,degree=3,umin=1`` (35 terms)
+billings (S3) Billings' NARMAX example (noise terms), N = 2000, ``poly:nu=2,nz=2,ne=2,degree=2,umin=1`` (28)
+poly-d (S4)  z(n) = 0.5z(n−1) − 0.3z(n−3) + 0.6u(n−1) + 0.4u(n−2)z(n−2) − 0.35u(n−4)³ + e(n),
+             u ~ U(−1,1), e ~ N(0, 0.1²), N = 500, ``poly:nu=4,nz=4,ne=0,degree=3,umin=1`` (165 terms,
+             331 residual dof)
+additive-tanh (S5, not in the default list) the selection speed system at N = 20,000, 27 candidates
 
+Each system is simulated at its default N and stated noise level (``simulate(default_n[0], None, seed)``).
 Every realization draws from its own ``SeedSequence(seed).spawn`` stream, so the table does not
 depend on the number of workers.  Exact = exactly the true terms; over = all true terms plus
 spurious ones; under = at least one true term missing (paper Sec. VI).
@@ -19,7 +22,8 @@ Usage::
     .venv/bin/python benchmarks/bench_selection_accuracy.py   # 100 realizations, default methods
     .venv/bin/python benchmarks/bench_selection_accuracy.py --n 200 --jobs 2
     .venv/bin/python benchmarks/bench_selection_accuracy.py --variants      # the decision measurements
-    .venv/bin/python benchmarks/bench_selection_accuracy.py --systems S3 --json out.json
+    .venv/bin/python benchmarks/bench_selection_accuracy.py --ceiling 200   # billings: best possible threshold
+    .venv/bin/python benchmarks/bench_selection_accuracy.py --systems billings --json out.json
 """
 
 from __future__ import annotations
@@ -38,8 +42,8 @@ from joblib import Parallel, delayed  # noqa: E402
 
 from narmax import Design, parse_spec  # noqa: E402
 from narmax.selection import select_structure  # noqa: E402
-from narmax.selection._known_systems import SYSTEMS  # noqa: E402
 from narmax.studies.classify import classify_structure  # noqa: E402
+from narmax.systems.benchmarks import Realization, get_system  # noqa: E402
 
 # (label, method, options) — the default configuration of every method
 METHODS: list[tuple[str, str, dict]] = [
@@ -85,13 +89,27 @@ VARIANTS: list[tuple[str, str, dict]] = [
 ]
 
 MASTER_SEED = 20_240_613
+# benchmarks.py names; a system's position in this tuple is part of its realizations' seeds
+SYSTEMS: tuple[str, ...] = ("poly-a", "poly-b", "billings", "poly-d", "additive-tanh")
+DEFAULT_SYSTEMS = "poly-a,poly-b,billings,poly-d"
+
+
+def realization(system: str, seed: np.random.SeedSequence | int) -> Realization:
+    """One realization of ``system`` at its default length and stated noise level."""
+    known = get_system(system)
+    return known.simulate(known.default_n[0], None, seed)
+
+
+def design_of(real: Realization) -> Design:
+    """The system's candidate set on one realization."""
+    return Design(parse_spec(real.candidates).terms, real.record)
 
 
 def run_realization(system: str, seed: np.random.SeedSequence, methods) -> dict:
     """All methods on one realization of one system."""
-    sysobj = SYSTEMS[system](seed)
-    design = Design(parse_spec(sysobj.spec).terms, sysobj.record)
-    truth = set(sysobj.true_terms)
+    real = realization(system, seed)
+    design = design_of(real)
+    truth = set(real.terms)
     out = {}
     for label, method, options in methods:
         t0 = time.perf_counter()
@@ -112,7 +130,7 @@ def run(systems: list[str], n: int, methods, jobs: int) -> dict:
     """Rates per system and method."""
     results: dict = {}
     for system in systems:
-        seeds = np.random.SeedSequence([MASTER_SEED, list(SYSTEMS).index(system)]).spawn(n)
+        seeds = np.random.SeedSequence([MASTER_SEED, SYSTEMS.index(system)]).spawn(n)
         t0 = time.perf_counter()
         rows = Parallel(n_jobs=jobs)(delayed(run_realization)(system, s, methods) for s in seeds)
         wall = time.perf_counter() - t0
@@ -142,7 +160,11 @@ def run(systems: list[str], n: int, methods, jobs: int) -> dict:
 
 def print_table(system: str, per: dict, n: int, wall: float) -> None:
     """One table per system."""
-    print(f"\n{system}: {n} realizations ({wall:.0f} s wall)")
+    known = get_system(system)
+    print(
+        f"\n{system}: {n} realizations, N = {known.default_n[0]}, "
+        f"{len(parse_spec(known.default_candidates))} candidates ({wall:.0f} s wall)"
+    )
     print(f"{'method':32s} {'exact':>6s} {'over':>6s} {'under':>6s} {'time/s':>7s}  most frequent errors")
     for label, r in per.items():
         err = r["top_missing"][:2] + r["top_spurious"][:2]
@@ -161,8 +183,7 @@ def _calibration_one(i: int, with_refit: bool) -> dict:
     from narmax.selection.bootstrap import BootstrapTester
     from narmax.selection.ttest import t_test_significance
 
-    sysobj = SYSTEMS["S3"](np.random.SeedSequence([MASTER_SEED, 99, i]))
-    design = Design(parse_spec(sysobj.spec).terms, sysobj.record)
+    design = design_of(realization("billings", np.random.SeedSequence([MASTER_SEED, 99, i])))
     fitter = SubsetFitter(design)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -179,12 +200,12 @@ def _calibration_one(i: int, with_refit: bool) -> dict:
 
 
 def calibration(n: int, jobs: int, with_refit: bool) -> dict:
-    """Null-term statistics of the full S3 model: their spread should be N(0, 1)."""
+    """Null-term statistics of the full billings (S3) model: their spread should be N(0, 1)."""
     rows = Parallel(n_jobs=jobs)(delayed(_calibration_one)(i, with_refit) for i in range(n))
-    sysobj = SYSTEMS["S3"](0)
-    design = Design(parse_spec(sysobj.spec).terms, sysobj.record)
-    null = [j for j, t in enumerate(design.term_names) if t not in sysobj.true_terms]
-    print(f"\nCalibration on S3 (full 28-term model, {n} realizations, {len(null)} null terms):")
+    real = realization("billings", 0)
+    design = design_of(real)
+    null = [j for j, t in enumerate(design.term_names) if t not in real.terms]
+    print(f"\nCalibration on billings (S3; full 28-term model, {n} realizations, {len(null)} null terms):")
     print(f"{'statistic':32s} {'mean sd':>8s} {'max sd':>7s} {'P(|.|>1.96)':>12s} {'P(|.|>2.58)':>12s}")
     result = {}
     for key in rows[0]:
@@ -202,12 +223,68 @@ def calibration(n: int, jobs: int, with_refit: bool) -> dict:
     return result
 
 
+def _ceiling_one(seed: np.random.SeedSequence) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    from narmax.selection._fitter import SubsetFitter
+    from narmax.selection.ttest import t_test_significance
+
+    real = realization("billings", seed)
+    design = design_of(real)
+    fitter = SubsetFitter(design)
+    true_cols = sorted(design.term_names.index(t) for t in real.terms)
+
+    def abs_t(cols: list[int]) -> np.ndarray:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            fit = fitter.els(np.array(cols), tol=1e-6)
+        return np.abs(t_test_significance(fit, 0.05, 0.05, fitter, "els").extra["t"])
+
+    t_true = abs_t(true_cols)
+    t_null = []
+    for j in (j for j in range(design.p) if j not in true_cols):
+        cols = sorted([*true_cols, j])
+        t_null.append(abs_t(cols)[cols.index(j)])
+    return t_true, np.array(t_null), [design.term_names[c] for c in true_cols]
+
+
+def ceiling(n: int, jobs: int) -> dict:
+    """Best exact rate any single |t| threshold could reach on billings (S3), on the table's realizations.
+
+    A threshold c gives the exact structure on a realization when every true term's |t| in the true
+    model exceeds c and every null term, added alone to the true model, has |t| below c (ELS fits, ELS
+    covariance).  The best c over the realizations bounds what a t-threshold elimination can reach.
+    """
+    seeds = np.random.SeedSequence([MASTER_SEED, SYSTEMS.index("billings")]).spawn(n)
+    rows = Parallel(n_jobs=jobs)(delayed(_ceiling_one)(s) for s in seeds)
+    names = rows[0][2]
+    lo = np.array([r[1].max() for r in rows])  # largest null |t|
+    hi = np.array([r[0].min() for r in rows])  # smallest true |t|
+    grid = np.unique(np.concatenate([lo, hi]))
+    mids = (grid[:-1] + grid[1:]) / 2 if grid.size > 1 else grid
+    rates = np.array([np.mean((lo < c) & (c < hi)) for c in mids])
+    best = int(np.argmax(rates))
+    t_true = np.array([r[0] for r in rows])
+    print(f"\nCeiling on billings (S3): {n} realizations (the accuracy table's), true model + each null alone")
+    for k, name in enumerate(names):
+        print(f"  |t| of {name:16s} in the true model: {t_true[:, k].mean():5.2f} +- {t_true[:, k].std():4.2f}")
+    print(f"  best single threshold |t| = {mids[best]:.2f}: {100 * rates[best]:.1f} % exact")
+    print(f"  realizations where no threshold works (max null |t| >= min true |t|): {100 * np.mean(lo >= hi):.1f} %")
+    return {
+        "n": n,
+        "best_threshold": float(mids[best]),
+        "best_exact": float(rates[best]),
+        "t_true_mean": dict(zip(names, t_true.mean(axis=0).tolist(), strict=True)),
+        "t_true_sd": dict(zip(names, t_true.std(axis=0).tolist(), strict=True)),
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--n", type=int, default=100, help="realizations per system (default 100)")
     ap.add_argument("--jobs", type=int, default=2, help="joblib workers (default 2)")
-    ap.add_argument("--systems", default="S1,S2,S3,S4")
+    ap.add_argument(
+        "--systems", default=DEFAULT_SYSTEMS, help=f"comma-separated names of {', '.join(SYSTEMS)}"
+    )
     ap.add_argument(
         "--variants", action="store_true", help="run the decision variants instead of the defaults"
     )
@@ -218,12 +295,25 @@ def main(argv: list[str] | None = None) -> int:
         type=int,
         default=0,
         metavar="R",
-        help="instead: null-term calibration of the t / bootstrap statistics on S3 (R realizations)",
+        help="instead: null-term calibration of the t / bootstrap statistics on billings (R realizations)",
     )
     ap.add_argument(
         "--with-refit", action="store_true", help="include the (slow) model-based refit bootstrap"
     )
+    ap.add_argument(
+        "--ceiling",
+        type=int,
+        default=0,
+        metavar="R",
+        help="instead: the best exact rate a single |t| threshold reaches on billings (R realizations)",
+    )
     args = ap.parse_args(argv)
+    if args.ceiling:
+        res = ceiling(args.ceiling, args.jobs)
+        if args.json:
+            with open(args.json, "w") as fh:
+                json.dump(res, fh, indent=1)
+        return 0
     if args.calibration:
         res = calibration(args.calibration, args.jobs, args.with_refit)
         if args.json:
@@ -235,6 +325,9 @@ def main(argv: list[str] | None = None) -> int:
         keep = set(args.methods.split(","))
         methods = [m for m in methods if m[0] in keep]
     systems = args.systems.split(",")
+    unknown = sorted(set(systems) - set(SYSTEMS))
+    if unknown:
+        ap.error(f"unknown system(s) {', '.join(unknown)}; known: {', '.join(SYSTEMS)}")
     results = run(systems, args.n, methods, args.jobs)
     if not args.variants:
         print(

@@ -1,6 +1,6 @@
 """Structure-detection speed: bootstrap (B = 100), t test and stepwise on N = 80,000 samples.
 
-Data: the speed system of ``narmax.selection._known_systems`` (a 4th-order linear system driven
+Data: ``additive-tanh`` of ``narmax.systems.benchmarks`` (a 4th-order linear system driven
 through u and tanh u, coloured noise C(q)e), candidates ``additive:nu=4,nz=4,ne=4,basis=tanh``
 (the paper's 27-term set).  Goals (issue 3): bootstrap detection ≤ 1 s, t test and stepwise
 ≤ 0.3 s on this 2-core machine.
@@ -32,7 +32,7 @@ from scipy import stats
 from narmax import Design, parse_spec
 from narmax.estimation import extended_least_squares
 from narmax.selection import select_structure
-from narmax.selection._known_systems import speed_system
+from narmax.systems.benchmarks import get_system
 
 GOALS = {"bootstrap": 1.0, "ttest": 0.3, "stepwise": 0.3}
 
@@ -146,12 +146,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
 
-    system = speed_system(args.seed, n=args.n)
-    cands = parse_spec(system.spec)
+    system = get_system("additive-tanh").simulate(args.n, None, args.seed)
+    cands = parse_spec(system.candidates)
     t0 = time.perf_counter()
     design = Design(cands.terms, system.record)
     t_design = time.perf_counter() - t0
-    truth = set(system.true_terms)
+    truth = set(system.terms)
     # warm-up: numba kernels and caches load once per process
     small = Design(cands.terms, system.record.slice(0, 2000))
     for m in ("bootstrap", "ttest", "stepwise"):
@@ -163,7 +163,7 @@ def main(argv: list[str] | None = None) -> int:
         f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'default')}"
     )
     print(
-        f"data: N = {args.n}, {design.p} candidates ({system.spec}), {design.n_rows} rows; "
+        f"data: additive-tanh, N = {args.n}, {design.p} candidates ({system.candidates}), {design.n_rows} rows; "
         f"building the design: {t_design:.3f} s (not included below)"
     )
     rows = {}

@@ -10,10 +10,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from conftest import billings_narmax
 from narmax.cli import main
+from narmax.systems.benchmarks import get_system
 
 CANDS = "poly:nu=2,nz=2,ne=2,degree=2,umin=1"
+BILLINGS = get_system("billings")
 
 
 def run(args, capsys):
@@ -24,7 +25,8 @@ def run(args, capsys):
 
 @pytest.fixture
 def csv(tmp_path):
-    u, z, _ = billings_narmax(1500, 7)
+    real = BILLINGS.simulate(1500, None, 7)
+    u, z = real.u, real.z
     path = tmp_path / "data.csv"
     pd.DataFrame({"force": u, "accel": z}).to_csv(path, index=False)
     return path
@@ -86,7 +88,8 @@ def test_fit_bad_input_one_line_error_no_output(csv, tmp_path, capsys, args, mes
 
 def test_fit_rejects_bad_data(tmp_path, capsys):
     path = tmp_path / "bad.csv"
-    u, z, _ = billings_narmax(300, 1)
+    real = BILLINGS.simulate(300, None, 1)
+    u, z = real.u, real.z
     z[10] = np.nan
     pd.DataFrame({"u": u, "z": z}).to_csv(path, index=False)
     out = tmp_path / "o.json"

@@ -6,11 +6,16 @@ import numpy as np
 import pytest
 import statsmodels.api as sm
 
-from conftest import BILLINGS_TERMS, BILLINGS_THETA, billings_narmax
 from narmax import Design, ELSDivergenceError, RankDeficientError, Record, extended_least_squares, lstsq_qr
 from narmax.candidates import parse_spec
 from narmax.estimation import parameter_stats
+from narmax.systems.benchmarks import get_system
 from narmax.terms import parse_terms
+
+BILLINGS = get_system("billings")
+# the true terms with z(n-1) first and the process terms before the noise terms (the LS checks index them)
+BILLINGS_TERMS = ["z(n-1)", "u(n-2)", "u(n-2)^2", "e(n-1)", "u(n-1)*e(n-2)"]
+BILLINGS_THETA = np.array([dict(zip(*BILLINGS.truth(), strict=True))[t] for t in BILLINGS_TERMS])
 
 
 def test_ols_statistics_equal_statsmodels():
@@ -45,8 +50,7 @@ def test_els_removes_least_squares_bias():
     terms = parse_terms(BILLINGS_TERMS)
     els_z, ls_z = [], []
     for seed in range(12):
-        u, z, _ = billings_narmax(2000, seed)
-        design = Design(terms, Record(u, z))
+        design = Design(terms, BILLINGS.simulate(2000, None, seed).record)
         els = extended_least_squares(design)
         assert els.converged and els.iterations > 1
         se = np.sqrt(np.diag(els.covariance()))
@@ -63,8 +67,7 @@ def test_els_removes_least_squares_bias():
 
 
 def test_els_records_iterations_and_convergence():
-    u, z, _ = billings_narmax(800, 3)
-    design = Design(parse_terms(BILLINGS_TERMS), Record(u, z))
+    design = Design(parse_terms(BILLINGS_TERMS), BILLINGS.simulate(800, None, 3).record)
     res = extended_least_squares(design, max_iter=2, warn=False)
     assert res.iterations == 2 and not res.converged and len(res.changes) == 2
     with pytest.warns(UserWarning, match="did not converge"):
@@ -104,8 +107,7 @@ def test_els_divergence_is_reported():
 
 
 def test_recursive_and_regression_residuals_reach_the_same_fixed_point():
-    u, z, _ = billings_narmax(1500, 5)
-    design = Design(parse_terms(BILLINGS_TERMS), Record(u, z))
+    design = Design(parse_terms(BILLINGS_TERMS), BILLINGS.simulate(1500, None, 5).record)
     a = extended_least_squares(design, tol=1e-10, max_iter=200)
     b = extended_least_squares(design, tol=1e-10, max_iter=200, residuals="recursive")
     np.testing.assert_allclose(a.theta, b.theta, rtol=1e-6)

@@ -8,12 +8,13 @@ import math
 import numpy as np
 import pytest
 
-from conftest import billings_narmax
 from narmax import DataError, NarmaxModel, NarmaxRegressor, ParameterError, Record, register_basis
+from narmax.systems.benchmarks import get_system
 
 TERMS = ["1", "z(n-1)", "z(n-2)^2", "u(n)", "u(n-1)*z(n-1)", "tanh[z(n-2),0.5]", "tanh[u(n-1)]",
          "e(n-1)", "u(n-2)*e(n-2)", "tanh[e(n-1),0.3]", "z(n-1)*e(n-1)"]
 THETA = np.array([0.05, 0.4, -0.1, 0.7, 0.2, 0.3, -0.4, 0.3, 0.1, 0.05, 0.02])
+BILLINGS = get_system("billings")
 
 
 def _reference_loops(theta, u, z, basis=math.tanh):
@@ -76,7 +77,8 @@ def test_several_records_are_predicted_separately(data):
 
 
 def test_json_round_trip_is_exact(tmp_path):
-    u, z, _ = billings_narmax(600, 1)
+    real = BILLINGS.simulate(600, None, 1)
+    u, z = real.u, real.z
     est = NarmaxRegressor(candidates="terms:z(n-1);u(n-2);u(n-2)^2;e(n-1);u(n-1)*e(n-2)", method="none").fit(u, z)
     model = est.model_
     path = tmp_path / "m.json"
@@ -90,7 +92,8 @@ def test_json_round_trip_is_exact(tmp_path):
 
 
 def test_summary_equation_and_frame():
-    u, z, _ = billings_narmax(800, 2)
+    real = BILLINGS.simulate(800, None, 2)
+    u, z = real.u, real.z
     est = NarmaxRegressor(candidates="terms:z(n-1);u(n-2);u(n-2)^2;e(n-1);u(n-1)*e(n-2)", method="none").fit(u, z)
     m = est.model_
     frame = m.summary_frame()
@@ -111,7 +114,8 @@ def test_estimator_protocol():
         est.set_params(bogus=1)
     with pytest.raises(ParameterError, match="not fitted"):
         est.predict(np.zeros(10))
-    u, z, _ = billings_narmax(600, 3)
+    real = BILLINGS.simulate(600, None, 3)
+    u, z = real.u, real.z
     est = NarmaxRegressor(candidates="terms:z(n-1);u(n-2);u(n-2)^2;e(n-1);u(n-1)*e(n-2)", method="none").fit(u, z)
     assert 0.8 < est.score(u, z) <= 1.0
     assert est.predict(u, z, mode="one_step").shape == (600,)
@@ -124,13 +128,15 @@ def test_estimator_protocol():
      ({"method": "magic"}, "method"), ({"max_iter": 0}, "max_iter"), ({"forced": ["u(n-7)"]}, "not a candidate")],
 )
 def test_bad_estimator_parameters(kwargs, match):
-    u, z, _ = billings_narmax(300, 0)
+    real = BILLINGS.simulate(300, None, 0)
+    u, z = real.u, real.z
     with pytest.raises(ParameterError, match=match):
         NarmaxRegressor(candidates="poly:nu=2,nz=1,ne=0,degree=1", **({"method": "none"} | kwargs)).fit(u, z)
 
 
 def test_bad_data():
-    u, z, _ = billings_narmax(300, 0)
+    real = BILLINGS.simulate(300, None, 0)
+    u, z = real.u, real.z
     est = NarmaxRegressor(candidates="poly:nu=2,nz=1,ne=0,degree=1", method="none")
     with pytest.raises(DataError, match="different lengths"):
         est.fit(u[:-1], z)

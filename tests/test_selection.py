@@ -15,16 +15,17 @@ import statsmodels.api as sm
 
 from narmax import Design, ParameterError, Record, Term, extended_least_squares, parse_spec
 from narmax.selection import SelectionWarning, SubsetFitter, method_names, select_structure
-from narmax.selection._known_systems import speed_system, system_s1, system_s3, system_s4
 from narmax.selection._pem import els_unscaled_covariance, pem_gradient
 from narmax.selection.bootstrap import BootstrapTester, bootstrap_replicates, min_replicates
 from narmax.selection.stepwise import f_thresholds
+from narmax.systems.benchmarks import get_system
 
 METHODS = ["bootstrap", "ttest", "stepwise", "frols", "frols+bootstrap", "frols+ttest"]
+S1, S3, S4, SPEED = (get_system(name) for name in ("poly-a", "billings", "poly-d", "additive-tanh"))
 
 
 def design_of(system) -> Design:
-    return Design(parse_spec(system.spec).terms, system.record)
+    return Design(parse_spec(system.candidates).terms, system.record)
 
 
 def selected_names(design: Design, result) -> list[str]:
@@ -33,12 +34,12 @@ def selected_names(design: Design, result) -> list[str]:
 
 @pytest.fixture(scope="module")
 def s1_designs():
-    return {seed: (design_of(system_s1(seed)), sorted(system_s1(seed).true_terms)) for seed in (0, 1, 3)}
+    return {seed: (design_of(S1.simulate(1000, None, seed)), sorted(S1.truth()[0])) for seed in (0, 1, 3)}
 
 
 @pytest.fixture(scope="module")
 def s3():
-    system = system_s3(1)
+    system = S3.simulate(2000, None, 1)
     return design_of(system), system
 
 
@@ -59,10 +60,10 @@ def test_s1_exact_structure(s1_designs, method):
 @pytest.mark.parametrize("method", ["bootstrap", "ttest", "stepwise", "frols+bootstrap"])
 @pytest.mark.parametrize("seed", [0, 2])
 def test_billings_narmax_exact_structure(method, seed):
-    system = system_s3(seed)
+    system = S3.simulate(2000, None, seed)
     design = design_of(system)
     res = select_structure(design, method, seed=seed)
-    assert selected_names(design, res) == sorted(system.true_terms)
+    assert selected_names(design, res) == sorted(system.terms)
     theta = dict(
         zip(
             selected_names(design, res),
@@ -70,7 +71,7 @@ def test_billings_narmax_exact_structure(method, seed):
             strict=True,
         )
     )
-    for term, true in zip(system.true_terms, system.true_theta, strict=True):
+    for term, true in zip(system.terms, system.coefficients, strict=True):
         assert abs(theta[term] - true) < 0.06, (term, theta[term], true)
 
 
@@ -139,7 +140,7 @@ def test_refit_of_a_submodel_is_exact_least_squares(s3):
 def test_vectorised_bootstrap_equals_per_replicate_lstsq_loop(s3):
     design, _ = s3
     fitter = SubsetFitter(design)
-    cols = [design.term_names.index(t) for t in system_s3(1).true_terms] + [0, 4]
+    cols = [design.term_names.index(t) for t in S3.truth()[0]] + [0, 4]
     cols = sorted(cols)
     fit = fitter.els(cols, tol=1e-9)
     psi = design.matrix(fit.eps_in, fit.cols)
@@ -161,7 +162,7 @@ def test_vectorised_bootstrap_equals_per_replicate_lstsq_loop(s3):
 def test_linearised_bootstrap_equals_its_per_replicate_formula(s3):
     design, _ = s3
     fitter = SubsetFitter(design)
-    cols = sorted(design.term_names.index(t) for t in system_s3(1).true_terms)
+    cols = sorted(design.term_names.index(t) for t in S3.truth()[0])
     fit = fitter.els(cols, tol=1e-9)
     tester = BootstrapTester(fitter, 40, 5, 0.01, 0.05, noise_regressors="linearized")
     fast = tester.replicates(fit)
@@ -177,7 +178,7 @@ def test_linearised_bootstrap_equals_its_per_replicate_formula(s3):
 def test_pem_gradient_is_the_derivative_of_the_prediction_errors(s3):
     design, _ = s3
     fitter = SubsetFitter(design)
-    cols = sorted(design.term_names.index(t) for t in system_s3(1).true_terms)
+    cols = sorted(design.term_names.index(t) for t in S3.truth()[0])
     fit = fitter.els(cols, tol=1e-12, max_iter=300)
     terms = [design.terms[c] for c in cols]
     from narmax.recursion import one_step_record
@@ -236,9 +237,9 @@ import json, warnings
 warnings.simplefilter("ignore")
 from narmax import Design, parse_spec
 from narmax.selection import select_structure
-from narmax.selection._known_systems import speed_system
-s = speed_system(4, n=6000)
-d = Design(parse_spec(s.spec).terms, s.record)
+from narmax.systems.benchmarks import get_system
+s = get_system("additive-tanh").simulate(6000, None, 4)
+d = Design(parse_spec(s.candidates).terms, s.record)
 r = select_structure(d, "bootstrap", seed=3)
 print(json.dumps({"terms": [int(i) for i in r.selected], "theta": [float(x).hex() for x in r.els.theta],
                   "lo": [float(x).hex() for x in r.ci_low]}))
@@ -314,13 +315,13 @@ def test_unknown_options_and_methods(s3):
 
 
 def test_candidate_set_too_large_preselects_with_a_warning():
-    system = system_s4(0)
+    system = S4.simulate(500, None, 0)
     design = design_of(system)
     with pytest.warns(SelectionWarning, match="pre-selects"):
         res = select_structure(design, "bootstrap")
     assert res.info["preselected"] is not None
     assert res.history[0]["action"] == "preselect"
-    assert selected_names(design, res) == sorted(system.true_terms)
+    assert selected_names(design, res) == sorted(system.terms)
 
 
 def test_rank_deficient_candidates_preselect():
@@ -382,8 +383,8 @@ def test_stepwise_cycle_guard(monkeypatch, s3):
 
 
 def test_speed_system_structure_is_its_narmax_form():
-    system = speed_system(0, n=4000)
-    assert len(system.true_terms) == 10
+    system = SPEED.simulate(4000, None, 0)
+    assert len(system.terms) == 10
     design = design_of(system)
     assert design.p == 27
     with warnings.catch_warnings():

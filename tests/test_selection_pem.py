@@ -15,7 +15,6 @@ import pytest
 from narmax import Design, ParameterError, parse_spec
 from narmax.selection import SubsetFitter, select_structure
 from narmax.selection._fitter import PemFit
-from narmax.selection._known_systems import system_s1, system_s3
 from narmax.selection._pem import _ErrorRecursion, _gradient_matrix, burn_in_mask, pem_fit, score_f
 from narmax.systems.benchmarks import get_system
 
@@ -82,8 +81,8 @@ def test_fast_error_recursion_equals_the_reference_recursion(aero):
 
 
 def test_without_noise_terms_pem_is_least_squares_and_score_f_is_partial_f():
-    s1 = system_s1(4)
-    design = Design(parse_spec(s1.spec).terms, s1.record)
+    s1 = get_system("poly-a").simulate(1000, None, 4)
+    design = Design(parse_spec(s1.candidates).terms, s1.record)
     proc = np.flatnonzero(~design.noise_mask)
     model, others = proc[:3], proc[3:8]
     ls_fitter = SubsetFitter(design)
@@ -102,8 +101,8 @@ def test_auto_switches_to_pem_only_where_els_fails(aero):
     auto = SubsetFitter(design, estimator="auto")
     fit = auto.els(np.arange(design.p), warn=False)
     assert auto.use_pem and isinstance(fit, PemFit)
-    s3 = system_s3(1)
-    d3 = Design(parse_spec(s3.spec).terms, s3.record)
+    s3 = get_system("billings").simulate(2000, None, 1)
+    d3 = Design(parse_spec(s3.candidates).terms, s3.record)
     auto3 = SubsetFitter(d3, estimator="auto")
     fit3 = auto3.els(np.arange(d3.p))
     assert not auto3.use_pem and not isinstance(fit3, PemFit) and fit3.converged
