@@ -235,7 +235,7 @@ def _ceiling_one(seed: np.random.SeedSequence) -> tuple[np.ndarray, np.ndarray, 
     def abs_t(cols: list[int]) -> np.ndarray:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            fit = fitter.els(np.array(cols), tol=1e-6)
+            fit = fitter.els(np.array(cols), tol=1e-9, max_iter=200)
         return np.abs(t_test_significance(fit, 0.05, 0.05, fitter, "els").extra["t"])
 
     t_true = abs_t(true_cols)
