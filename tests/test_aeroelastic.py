@@ -41,6 +41,34 @@ def paper() -> AeroelasticSystem:
     return paper_preset()
 
 
+# the public names of the former single module narmax/systems/aeroelastic.py
+FORMER_MODULE_NAMES = [
+    "DEFAULT_FS", "DEFAULT_C_LIN", "DEFAULT_C_TANH", "STATIC_MAPS", "DISCRETISATIONS", "FEEDTHROUGH_OPTIONS",
+    "AeroelasticParameters", "mass_matrix", "damping_matrix", "stiffness_matrix", "forcing_vector",
+    "state_space", "Mode", "modes", "check_stability", "StaticMap", "DiscreteModel", "discretise",
+    "NarmaxTruth", "derive_truth", "SimulationResult", "AeroelasticSystem", "paper_preset",
+    "FlightTestScenario", "flight_test_scenario", "FLIGHT_AMPLITUDE", "FLIGHT_TANH_SCALE", "FLIGHT_C_LIN",
+]
+
+
+def test_package_keeps_every_name_of_the_former_module():
+    import importlib
+
+    import narmax.systems as systems
+    import narmax.systems.aeroelastic as ae
+
+    assert sorted(ae.__all__) == sorted(FORMER_MODULE_NAMES)
+    for name in FORMER_MODULE_NAMES:
+        obj = getattr(ae, name)
+        if callable(obj):  # functions and classes: defined in one of the seam modules, the same object everywhere
+            home = importlib.import_module(obj.__module__)
+            assert home.__name__.startswith("narmax.systems.aeroelastic.") and getattr(home, name) is obj
+        if name in systems.__all__:
+            assert getattr(systems, name) is obj
+    assert ae.NarmaxTruth.__module__ == "narmax.systems.aeroelastic.truth"
+    assert ae.AeroelasticSystem.__module__ == "narmax.systems.aeroelastic.simulator"
+
+
 # ============================================================================ parameters
 
 
