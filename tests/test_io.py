@@ -353,18 +353,13 @@ def test_csv_roundtrip_property(tmp_path_factory: pytest.TempPathFactory, rows: 
 
 # -- the package: writers without pandas, readers on first access -------------------------------------------------
 
-# The package root re-exports the model (which imports pandas); a bare module object stands in for it, so that
-# the child process measures what the io writers, the result store and the runner import themselves.
-_BARE_ROOT = """
-import importlib.util, sys, types
-root = types.ModuleType("narmax")
-root.__path__ = list(importlib.util.find_spec("narmax").submodule_search_locations)
-sys.modules["narmax"] = root
-"""
+# The package root is lazy (PEP 562), so the child process measures what the io writers, the result store and the
+# runner import themselves.
+_PRELUDE = "import sys\n"
 
 
 def _run_child(code: str) -> None:
-    done = subprocess.run([sys.executable, "-c", _BARE_ROOT + textwrap.dedent(code)], capture_output=True, text=True,
+    done = subprocess.run([sys.executable, "-c", _PRELUDE + textwrap.dedent(code)], capture_output=True, text=True,
                           timeout=120)
     assert done.returncode == 0, done.stderr
 
