@@ -13,6 +13,7 @@ __all__ = [
     "DuplicateTermError",
     "RankDeficientError",
     "ELSDivergenceError",
+    "SimulationDivergenceError",
     "ParameterError",
     "StoreError",
 ]
@@ -48,6 +49,10 @@ class RankDeficientError(NarmaxError):
 
 class ELSDivergenceError(NarmaxError):
     """Extended least squares diverged (residuals grew without bound or became non-finite)."""
+
+
+class SimulationDivergenceError(NarmaxError):
+    """A free run left its bounded band where it must not (the start of a simulation-error fit)."""
 
 
 class ParameterError(NarmaxError):

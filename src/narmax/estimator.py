@@ -12,14 +12,60 @@ import numpy as np
 from .candidates import CandidateSet, parse_spec
 from .data import Record, as_records
 from .errors import DataError, ParameterError
-from .estimation import check_alpha
+from .estimation import check_alpha, check_initial
 from .metrics import vaf
 from .model import NarmaxModel
 from .regressors import Design
 from .selection import SelectionResult, method_names, select_structure
 from .terms import Term
 
-__all__ = ["NarmaxRegressor", "fit_result_dict"]
+__all__ = ["NarmaxRegressor", "fit_result_dict", "OPERATING_POINTS", "OFFSET_DOMINANCE", "operating_point"]
+
+OPERATING_POINTS = ("auto", "mean", "none")
+"""Values of ``NarmaxRegressor(operating_point=...)`` / ``narmax fit --operating-point``."""
+
+OFFSET_DOMINANCE = 0.5
+"""``operating_point="auto"`` centres a signal whose |mean| exceeds this many standard deviations."""
+
+
+def operating_point(records: list[Record], rule: str) -> tuple[np.ndarray, float]:
+    """Per-input offsets and the output offset that ``rule`` takes out of the identification records.
+
+    ``"none"``: zeros.  ``"mean"``: the sample means (over all records).  ``"auto"``: the mean of every
+    signal (each input channel, the output) whose offset dominates it, |mean| > OFFSET_DOMINANCE · std;
+    zero for the others.  Why not always the mean: a polynomial structure depends on the coordinates
+    ((u + c)² = u² + 2cu + c²), and on a record that is zero-mean by design the sample mean is only
+    O(1/√N) off zero — centring it *creates* a constant term (gain × mean) and, through products with z,
+    linear terms the system does not have.
+
+    Parameters
+    ----------
+    records : list of Record
+        Identification records.
+    rule : {"auto", "mean", "none"}
+        The rule.
+
+    Returns
+    -------
+    input_offsets : ndarray, shape (n_inputs,)
+    output_offset : float
+    """
+    if rule not in OPERATING_POINTS:
+        raise ParameterError(
+            f"The 'operating_point' parameter of NarmaxRegressor must be one of {', '.join(OPERATING_POINTS)}; "
+            f"got {rule!r}"
+        )
+    m = records[0].n_inputs
+    if rule == "none":
+        return np.zeros(m), 0.0
+    u = np.vstack([r.u for r in records])
+    z = np.concatenate([r.z for r in records])
+    mu, mz = u.mean(axis=0), float(z.mean())
+    if rule == "mean":
+        return mu, mz
+    keep_u = np.abs(mu) > OFFSET_DOMINANCE * u.std(axis=0)
+    keep_z = abs(mz) > OFFSET_DOMINANCE * float(z.std())
+    return np.where(keep_u, mu, 0.0), (mz if keep_z else 0.0)
 
 
 class NarmaxRegressor:
@@ -45,7 +91,12 @@ class NarmaxRegressor:
     tol : float, default 1e-6
         ELS convergence tolerance on the relative change of the prediction errors.
     method_options : dict, optional
-        Extra options passed to the method.
+        Extra options passed to the method (e.g. ``{"estimator": "simulation"}``: decisions on one-step
+        fits, the returned model re-estimated by simulation error; see :mod:`narmax.estimation.switch`).
+    operating_point : {"auto", "mean", "none"}, default "auto"
+        Offsets taken out of the data before identification (:func:`operating_point`): ``"auto"`` centres
+        each signal whose offset dominates it (|mean| > 0.5 std), ``"mean"`` every signal, ``"none"``
+        none.  The model stores them and takes and returns data in the user's units.
 
     Attributes
     ----------
@@ -75,6 +126,7 @@ class NarmaxRegressor:
         max_iter: int = 50,
         tol: float = 1e-6,
         method_options: dict | None = None,
+        operating_point: str = "auto",
     ) -> None:
         self.candidates = candidates
         self.method = method
@@ -85,6 +137,7 @@ class NarmaxRegressor:
         self.max_iter = max_iter
         self.tol = tol
         self.method_options = method_options
+        self.operating_point = operating_point
 
     # ------------------------------------------------------------------ sklearn protocol
     @classmethod
@@ -164,6 +217,10 @@ class NarmaxRegressor:
         t0 = time.perf_counter()
         records = self._records(X, y)
         cset = self._validate(records[0].n_inputs)
+        u0, z0 = operating_point(records, self.operating_point)
+        user_records = records
+        if np.any(u0 != 0.0) or z0 != 0.0:
+            records = [Record(r.u - u0, r.z - z0, r.fs, r.input_columns, r.output_column) for r in records]
         for r in records:
             for j in range(r.n_inputs):
                 col = r.u[:, j]
@@ -192,7 +249,9 @@ class NarmaxRegressor:
         self.selection_ = sel
         self.design_ = design
         self.n_samples_ = int(sum(r.n_samples for r in records))
-        self.model_ = self._build_model(design, sel, records)
+        self.model_ = self._build_model(design, sel, user_records)
+        self.model_.input_offsets = np.asarray(u0, dtype=float)
+        self.model_.output_offset = float(z0)
         self.elapsed_s_ = time.perf_counter() - t0
         return self
 
@@ -228,7 +287,7 @@ class NarmaxRegressor:
             raise ParameterError("this NarmaxRegressor is not fitted yet; call fit first")
         return self.model_
 
-    def predict(self, X, y=None, *, mode: str = "free_run") -> np.ndarray:
+    def predict(self, X, y=None, *, mode: str = "free_run", initial: str = "estimate") -> np.ndarray:
         """Predicted output: free-run simulation (default) or one-step-ahead (needs measured ``y``).
 
         Parameters
@@ -236,25 +295,41 @@ class NarmaxRegressor:
         X : array or Record(s)
             Inputs.
         y : array, optional
-            Measured output: initial conditions for the free run, and required for ``one_step``.
+            Measured output: the initial state of the free run is fitted to it (or taken from it), and
+            one-step prediction needs it.  Without ``y`` the free run starts at the operating point.
         mode : {"free_run", "one_step"}
             Which prediction to return.
+        initial : {"measured", "estimate"}, default "estimate"
+            Initial state of the free run (:meth:`NarmaxModel.simulate`); ignored without ``y``.
         """
         model = self._check_fitted()
         if mode not in ("free_run", "one_step"):
             raise ParameterError(f"mode must be 'free_run' or 'one_step'; got {mode!r}")
+        check_initial(initial, "The 'initial' argument of NarmaxRegressor.predict")
         if y is None and not isinstance(X, Record | list):
             if mode == "one_step":
                 raise ParameterError("one-step prediction needs the measured output y")
             u = np.asarray(X, dtype=float)
-            y = np.zeros(u.shape[0])
+            y = np.full(u.shape[0], model.output_offset)
+            initial = "measured"
         records = self._records(X, y)
-        return model.simulate(records) if mode == "free_run" else model.predict(records)
+        return model.simulate(records, initial=initial) if mode == "free_run" else model.predict(records)
 
-    def score(self, X, y=None) -> float:
-        """Free-run variance accounted for, as a fraction (1 = perfect)."""
+    def score(self, X, y=None, *, initial: str = "estimate") -> float:
+        """Free-run variance accounted for, as a fraction (1 = perfect).
+
+        Parameters
+        ----------
+        X : array or Record(s)
+            Inputs (or whole records, then ``y`` is None).
+        y : array, optional
+            Measured output.
+        initial : {"measured", "estimate"}, default "estimate"
+            Initial state of the free run (:meth:`NarmaxModel.simulate`).
+        """
+        check_initial(initial, "The 'initial' argument of NarmaxRegressor.score")
         records = self._records(X, y)
-        sim = self._check_fitted().simulate(records)
+        sim = self._check_fitted().simulate(records, initial=initial)
         return vaf(np.concatenate([r.z for r in records]), sim) / 100.0
 
 
@@ -264,6 +339,7 @@ def fit_result_dict(
     validation: list[Record] | None = None,
     *,
     elapsed_s: float | None = None,
+    initial: str = "estimate",
 ) -> dict[str, Any]:
     """The ``narmax fit`` JSON (contract §4) of a fitted estimator.
 
@@ -277,11 +353,14 @@ def fit_result_dict(
         Validation records (for ``validation_fit``).
     elapsed_s : float, optional
         Wall time to report (default the estimator's own fit time).
+    initial : {"measured", "estimate"}, default "estimate"
+        Initial state of the free runs of ``fit`` and ``validation_fit``.
 
     Returns
     -------
     dict
     """
+    check_initial(initial)
     model = est._check_fitted()
     sel = est.selection_
     out: dict[str, Any] = {
@@ -306,21 +385,27 @@ def fit_result_dict(
         "els": {
             "iterations": int(sel.fit.iterations),
             "converged": bool(sel.fit.converged),
-            # the final model's estimator: "ls" (no noise terms), "els", or "pem" (Gauss–Newton
-            # prediction error; then `iterations` counts ELS refits before it and `pem_iterations` its steps)
+            # the final model's estimator: "ls" (no noise terms), "els", "pem" (Gauss–Newton prediction
+            # error; then `iterations` counts ELS refits before it and `pem_iterations` its steps) or
+            # "simulation" (then `iterations` counts Levenberg–Marquardt steps; `one_step_*` describe its start)
             "estimator": sel.fit.estimator,
             "pem_iterations": int(sel.fit.pem_iterations),
+            **({"one_step_estimator": sel.fit.start_estimator, "one_step_iterations": int(sel.fit.one_step_iterations),
+                "initial": sel.fit.initial} if sel.fit.estimator == "simulation" else {}),
         },
+        "input_offsets": [float(v) for v in model.input_offsets],
+        "output_offset": float(model.output_offset),
         "interval": sel.interval,
         "statistics": model.to_dict()["statistics"],
         "equation": model.equation(),
-        "fit": model.fit_metrics(records),
+        "fit": model.fit_metrics(records, initial=initial),
+        "stability": model.stability(records).to_dict(),
         "history": [h.to_dict() for h in sel.history],
         "selection_info": {k: v for k, v in sel.info.to_dict().items() if _jsonable(v)},
         "elapsed_s": float(est.elapsed_s_ if elapsed_s is None else elapsed_s),
     }
     if validation is not None:
-        out["validation_fit"] = model.fit_metrics(validation)
+        out["validation_fit"] = model.fit_metrics(validation, initial=initial)
     return out
 
 

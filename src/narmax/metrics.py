@@ -4,6 +4,9 @@
 ``nrmse_fit`` = 100·(1 − ‖z − ẑ‖/‖z − mean(z)‖), MATLAB ``compare``'s fit.
 
 Both ignore samples where the prediction is NaN (the warm-up before the largest lag).
+
+Whether a free run is *bounded* is decided here too (:func:`free_run_band`, :class:`Stability`): it
+stays within :data:`BAND_FACTOR` output ranges of the measured output's range.
 """
 
 from __future__ import annotations
@@ -13,7 +16,27 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import stats
 
-__all__ = ["vaf", "nrmse_fit", "fit_report", "CorrelationTest", "correlation_tests", "cross_correlation"]
+__all__ = [
+    "vaf",
+    "nrmse_fit",
+    "fit_report",
+    "FIT_KEYS",
+    "BAND_FACTOR",
+    "free_run_band",
+    "leaves_band",
+    "Stability",
+    "CorrelationTest",
+    "correlation_tests",
+    "cross_correlation",
+]
+
+FIT_KEYS = ("one_step_vaf", "free_run_vaf", "one_step_nrmse_fit", "free_run_nrmse_fit")
+"""The four labelled percent-fit figures of contract §4 (a metric dict may carry more keys)."""
+
+BAND_FACTOR = 10.0
+"""A free run is bounded while it stays within this many measured output ranges of the measured range:
+|ŷ − c| ≤ (BAND_FACTOR + ½)·(max z − min z), c the mid-range.  Far wider than any usable model's
+overshoot; a diverging free run leaves it within a few samples of starting to grow."""
 
 
 def _valid(z: np.ndarray, zhat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -65,6 +88,119 @@ def fit_report(z: np.ndarray, one_step: np.ndarray, free_run: np.ndarray) -> dic
         "one_step_nrmse_fit": nrmse_fit(z, one_step),
         "free_run_nrmse_fit": nrmse_fit(z, free_run),
     }
+
+
+def free_run_band(outputs) -> tuple[float, float]:
+    """Centre and half-width of the band a bounded free run stays in (see :data:`BAND_FACTOR`).
+
+    Parameters
+    ----------
+    outputs : ndarray or sequence of ndarray
+        The measured output(s) (several records: their common range).
+
+    Returns
+    -------
+    centre, bound : float
+        Mid-range c of the measured output and the half-width (BAND_FACTOR + ½)·range.
+    """
+    parts = [np.asarray(outputs, dtype=float)] if isinstance(outputs, np.ndarray) else [
+        np.asarray(o, dtype=float) for o in outputs]
+    hi = max(float(np.max(p)) for p in parts)
+    lo = min(float(np.min(p)) for p in parts)
+    width = hi - lo
+    if not width > 0:
+        width = max(abs(hi), 1.0)
+    return 0.5 * (hi + lo), (BAND_FACTOR + 0.5) * width
+
+
+def leaves_band(y: np.ndarray, band: tuple[float, float]) -> int | None:
+    """Index of the first sample of ``y`` outside the band (or not finite); None when it stays inside.
+
+    Parameters
+    ----------
+    y : ndarray
+        Simulated outputs.
+    band : (centre, bound)
+        From :func:`free_run_band`.
+    """
+    centre, bound = band
+    with np.errstate(invalid="ignore"):
+        bad = ~(np.abs(np.asarray(y, dtype=float) - centre) <= bound)
+    if not bad.any():
+        return None
+    return int(np.argmax(bad))
+
+
+@dataclass
+class Stability:
+    """Whether a model's free run stays bounded on some inputs (:meth:`narmax.NarmaxModel.stability`).
+
+    Attributes
+    ----------
+    bounded : bool
+        The free run stays within the band on every record.
+    peak : float
+        Largest |ŷ − centre| over the simulated samples (inf when the free run is not finite).
+    bound : float
+        Half-width of the band: (BAND_FACTOR + ½) times the measured output range.
+    centre : float
+        Mid-range of the measured output.
+    record, sample : int or None
+        Where the free run first leaves the band (None when bounded).
+    """
+
+    bounded: bool
+    peak: float
+    bound: float
+    centre: float
+    record: int | None = None
+    sample: int | None = None
+
+    @classmethod
+    def of(cls, simulated, measured, starts) -> Stability:
+        """The stability of free runs ``simulated`` against the measured outputs ``measured``.
+
+        Parameters
+        ----------
+        simulated, measured : sequence of ndarray
+            Free run and measured output of every record.
+        starts : sequence of int
+            First simulated sample of every record (samples before it are not judged).
+        """
+        band = free_run_band(list(measured))
+        centre, bound = band
+        peak = 0.0
+        where = None
+        for i, (y, s) in enumerate(zip(simulated, starts, strict=True)):
+            part = np.asarray(y, dtype=float)[s:]
+            if part.size == 0:
+                continue
+            with np.errstate(invalid="ignore"):
+                dev = np.abs(part - centre)
+            peak = float("inf") if not np.all(np.isfinite(dev)) else max(peak, float(np.max(dev)))
+            n = leaves_band(part, band)
+            if n is not None and where is None:
+                where = (i, s + n)
+        return cls(where is None, peak, bound, centre, None if where is None else where[0],
+                   None if where is None else where[1])
+
+    def to_dict(self) -> dict[str, object]:
+        """JSON form: ``bounded``, ``peak`` (None when infinite), ``bound``, ``centre``, ``record``, ``sample``."""
+        return {
+            "bounded": bool(self.bounded),
+            "peak": float(self.peak) if np.isfinite(self.peak) else None,
+            "bound": float(self.bound),
+            "centre": float(self.centre),
+            "record": self.record,
+            "sample": self.sample,
+        }
+
+    def message(self) -> str:
+        """One line for a warning (empty when bounded)."""
+        if self.bounded:
+            return ""
+        return (f"the model's free run on the identification input is unbounded: it leaves the band "
+                f"{self.centre:.4g} ± {self.bound:.4g} at sample {self.sample} of record {self.record}")
 
 
 def cross_correlation(a: np.ndarray, b: np.ndarray, max_lag: int) -> tuple[np.ndarray, np.ndarray]:

@@ -13,8 +13,9 @@ import pandas as pd
 from .data import Record, as_records, input_names_for
 from .errors import DataError, NarmaxError
 from .estimation import ParameterStats, parameter_stats
-from .metrics import correlation_tests, fit_report
-from .recursion import free_run_record, one_step_record
+from .estimation.simulation import INITIAL_WINDOW, check_initial, estimate_initial_state
+from .metrics import Stability, correlation_tests, fit_report
+from .recursion import free_run_record, one_step_record, output_lag
 from .terms import Term, parse_terms
 
 __all__ = ["NarmaxModel", "Prediction"]
@@ -31,17 +32,43 @@ _BOOTSTRAP_METHODS = ("bootstrap", "frols+bootstrap")
 
 @dataclass
 class Prediction:
-    """Predicted outputs of one record (NaN during the warm-up before the model's largest lag)."""
+    """Predicted outputs of one or more records (NaN during each record's warm-up before ``start``).
+
+    Attributes
+    ----------
+    measured, one_step, free_run, errors : ndarray
+        Measured output, one-step prediction, free run and one-step prediction errors, records concatenated.
+    start : int
+        First predicted sample of every record.
+    initial : {"measured", "estimate"}
+        How the free run's initial state was set.
+    skipped : int
+        Samples left out of every figure (the warm-up of all records).
+    initial_samples : int
+        Samples the initial states were fitted to (0 with ``initial="measured"`` or without output lags).
+    """
 
     measured: np.ndarray
     one_step: np.ndarray
     free_run: np.ndarray
     errors: np.ndarray
     start: int
+    initial: str = "measured"
+    skipped: int = 0
+    initial_samples: int = 0
 
-    def fit(self) -> dict[str, float]:
-        """The labelled percent-fit figures (contract §4)."""
-        return fit_report(self.measured, self.one_step, self.free_run)
+    def fit(self) -> dict[str, Any]:
+        """The labelled percent-fit figures (contract §4) and how they were computed.
+
+        Returns
+        -------
+        dict
+            ``one_step_vaf``, ``free_run_vaf``, ``one_step_nrmse_fit``, ``free_run_nrmse_fit`` (percent), and
+            ``initial`` (``"measured"`` / ``"estimate"``), ``skipped`` (samples left out: the warm-up) and
+            ``initial_samples`` (samples the free run's initial state was fitted to).
+        """
+        return {**fit_report(self.measured, self.one_step, self.free_run), "initial": self.initial,
+                "skipped": int(self.skipped), "initial_samples": int(self.initial_samples)}
 
 
 @dataclass
@@ -75,6 +102,13 @@ class NarmaxModel:
         for ``"t"``; a bootstrap model shows the bootstrap statistics of ``statistics`` instead.
     statistics : dict of str to ndarray, optional
         Per-term statistics of the structure detection (``boot_z``, ``asl``, ``t``, ``p_value`` …).
+    input_offsets : ndarray, optional
+        Operating point of the inputs, one value per channel (default zeros): the terms are in the
+        deviations ``u − input_offsets``.
+    output_offset : float, default 0.0
+        Operating point of the output: the terms and the left-hand side are in ``z − output_offset``.
+        Predictions, simulations and metrics take and return data in the user's units; the
+        coefficients are those of the deviation variables.
     """
 
     terms: list[Term]
@@ -92,6 +126,8 @@ class NarmaxModel:
     estimator: str | None = None
     interval: str = "t"
     statistics: dict[str, np.ndarray] | None = None
+    input_offsets: np.ndarray | None = None
+    output_offset: float = 0.0
 
     def __post_init__(self) -> None:
         self.terms = parse_terms(self.terms)
@@ -122,6 +158,14 @@ class NarmaxModel:
         if not self.input_columns:
             self.input_columns = tuple(input_names_for(self.n_inputs))
         self.input_columns = tuple(self.input_columns)
+        offsets = np.zeros(self.n_inputs) if self.input_offsets is None else np.asarray(
+            self.input_offsets, dtype=float).reshape(-1)
+        if offsets.shape != (self.n_inputs,) or not np.all(np.isfinite(offsets)):
+            raise NarmaxError(f"input_offsets must be {self.n_inputs} finite value(s); got {self.input_offsets!r}")
+        self.input_offsets = offsets
+        self.output_offset = float(self.output_offset)
+        if not np.isfinite(self.output_offset):
+            raise NarmaxError(f"output_offset must be finite; got {self.output_offset!r}")
 
     # ------------------------------------------------------------------ basic properties
     @property
@@ -158,14 +202,35 @@ class NarmaxModel:
         return parameter_stats(self.coefficients, np.diag(self.std_errors**2), self.dof, self.alpha)
 
     # ------------------------------------------------------------------ prediction
-    def _records(self, data) -> list[Record]:
+    @property
+    def output_lag(self) -> int:
+        """Largest output lag: the length of the free run's initial state (0: the model has none)."""
+        return output_lag(self.terms)
+
+    @property
+    def has_operating_point(self) -> bool:
+        """True when the model is written in deviations from a non-zero operating point."""
+        return bool(self.output_offset != 0.0 or np.any(self.input_offsets != 0.0))
+
+    def _records(self, data, start: int | None = None) -> list[Record]:
         records = as_records(data)
+        first = self.max_lag if start is None else int(start)
+        if first < self.max_lag:
+            raise DataError(f"start {first} is before the model's largest lag {self.max_lag}")
         for r in records:
             if r.n_inputs != self.n_inputs:
                 raise DataError(f"model has {self.n_inputs} input(s), data has {r.n_inputs}")
-            if r.n_samples <= self.max_lag:
-                raise DataError(f"record of {r.n_samples} samples is not longer than the model's lag {self.max_lag}")
+            if r.n_samples <= first:
+                what = f"the model's lag {self.max_lag}" if start is None else f"the first predicted sample {first}"
+                raise DataError(f"record of {r.n_samples} samples is not longer than {what}")
         return records
+
+    def _centred(self, records: list[Record]) -> list[Record]:
+        """The records in the model's deviation variables (themselves without an operating point)."""
+        if not self.has_operating_point:
+            return records
+        return [Record(r.u - self.input_offsets, r.z - self.output_offset, r.fs, r.input_columns, r.output_column)
+                for r in records]
 
     def predict(self, data, *, start: int | None = None) -> np.ndarray:
         """One-step-ahead prediction: measured past outputs and the model's own past prediction errors.
@@ -183,60 +248,135 @@ class NarmaxModel:
             Predictions of all records concatenated (NaN during each record's warm-up).
         """
         s = self.max_lag if start is None else start
-        return np.concatenate(
-            [one_step_record(self.terms, self.coefficients, r, s)[0] for r in self._records(data)]
-        )
+        recs = self._centred(self._records(data, start))
+        return np.concatenate([one_step_record(self.terms, self.coefficients, r, s)[0] for r in recs]) + \
+            self.output_offset
 
     def prediction_errors(self, data, *, start: int | None = None) -> np.ndarray:
         """One-step prediction errors ε = z − ẑ (zero during the warm-up), records concatenated."""
         s = self.max_lag if start is None else start
-        return np.concatenate(
-            [one_step_record(self.terms, self.coefficients, r, s)[1] for r in self._records(data)]
-        )
+        recs = self._centred(self._records(data, start))
+        return np.concatenate([one_step_record(self.terms, self.coefficients, r, s)[1] for r in recs])
 
-    def simulate(self, data, *, start: int | None = None) -> np.ndarray:
-        """Free-run simulation: the model's own past outputs, e = 0, measured outputs as initial conditions.
+    def _free_runs(self, records: list[Record], start: int, initial: str, window: int | None):
+        """Free runs (deviation variables) of centred records, and the samples their initial states were fitted to."""
+        sims, fitted = [], 0
+        for r in records:
+            x0 = None
+            if initial == "estimate":
+                x0, w = estimate_initial_state(self.terms, self.coefficients, r, start, window=window)
+                fitted += w
+            sims.append(free_run_record(self.terms, self.coefficients, r, start, x0))
+        return sims, fitted
+
+    def simulate(
+        self, data, *, start: int | None = None, initial: str = "measured", window: int | None = INITIAL_WINDOW
+    ) -> np.ndarray:
+        """Free-run simulation: the model's own past outputs, e = 0.
 
         Parameters
         ----------
         data : Record, list of Record, or (u, z)
-            Inputs to simulate with; the measured outputs are used only before ``start``.
+            Inputs to simulate with; the measured outputs are used only for the initial state.
         start : int, optional
             First simulated sample (default the model's largest lag).
+        initial : {"measured", "estimate"}, default "measured"
+            The initial state (the outputs before ``start``): the measured ones, or the state that best
+            fits the free run to the record's first ``window`` samples
+            (:func:`narmax.estimation.estimate_initial_state`; as MATLAB's ``compare``).  Reported
+            figures (:meth:`fit_metrics`, :meth:`evaluate`) estimate it by default.
+        window : int or None, default INITIAL_WINDOW
+            Samples the initial state is fitted to with ``initial="estimate"`` (None: the whole record).
 
         Returns
         -------
         ndarray
             Simulated outputs of all records concatenated (NaN during the warm-up).
         """
+        check_initial(initial)
         s = self.max_lag if start is None else start
-        return np.concatenate([free_run_record(self.terms, self.coefficients, r, s) for r in self._records(data)])
+        recs = self._centred(self._records(data, start))
+        sims, _ = self._free_runs(recs, s, initial, window)
+        return np.concatenate(sims) + self.output_offset
 
-    def evaluate(self, data) -> Prediction:
-        """One-step and free-run predictions with the measured output, for reports and metrics."""
-        records = self._records(data)
+    def evaluate(self, data, *, initial: str = "estimate", window: int | None = INITIAL_WINDOW) -> Prediction:
+        """One-step and free-run predictions with the measured output, for reports and metrics.
+
+        Parameters
+        ----------
+        data : Record, list of Record, or (u, z)
+            Records.
+        initial : {"measured", "estimate"}, default "estimate"
+            Initial state of the free run (see :meth:`simulate`).
+        window : int or None, default INITIAL_WINDOW
+            Samples the initial state is fitted to.
+        """
+        check_initial(initial)
+        users = self._records(data)
+        records = self._centred(users)
         s = self.max_lag
         outs = [one_step_record(self.terms, self.coefficients, r, s) for r in records]
-        sims = [free_run_record(self.terms, self.coefficients, r, s) for r in records]
+        sims, fitted = self._free_runs(records, s, initial, window)
         return Prediction(
-            measured=np.concatenate([r.z for r in records]),
-            one_step=np.concatenate([o[0] for o in outs]),
-            free_run=np.concatenate(sims),
+            measured=np.concatenate([r.z for r in users]),
+            one_step=np.concatenate([o[0] for o in outs]) + self.output_offset,
+            free_run=np.concatenate(sims) + self.output_offset,
             errors=np.concatenate([np.where(np.isnan(o[0]), np.nan, o[1]) for o in outs]),
             start=s,
+            initial=initial if self.output_lag else "measured",
+            skipped=s * len(records),
+            initial_samples=fitted,
         )
 
-    def fit_metrics(self, data) -> dict[str, float]:
-        """``one_step_vaf``, ``free_run_vaf``, ``one_step_nrmse_fit``, ``free_run_nrmse_fit`` on data."""
-        return self.evaluate(data).fit()
+    def fit_metrics(self, data, *, initial: str = "estimate", window: int | None = INITIAL_WINDOW) -> dict[str, Any]:
+        """The labelled fit figures on data and how they were computed (:meth:`Prediction.fit`).
+
+        Parameters
+        ----------
+        data : Record, list of Record, or (u, z)
+            Records.
+        initial : {"measured", "estimate"}, default "estimate"
+            Initial state of the free run (see :meth:`simulate`).
+        window : int or None, default INITIAL_WINDOW
+            Samples the initial state is fitted to.
+
+        Returns
+        -------
+        dict
+            ``one_step_vaf``, ``free_run_vaf``, ``one_step_nrmse_fit``, ``free_run_nrmse_fit``, ``initial``,
+            ``skipped``, ``initial_samples``.
+        """
+        return self.evaluate(data, initial=initial, window=window).fit()
+
+    def stability(self, data) -> Stability:
+        """Whether the free run on the inputs of ``data`` stays bounded (measured initial state).
+
+        Bounded means within the band of :func:`narmax.metrics.free_run_band` around the measured outputs:
+        (BAND_FACTOR + ½) = 10.5 output ranges of the measured mid-range.
+
+        Parameters
+        ----------
+        data : Record, list of Record, or (u, z)
+            Records (usually the identification records).
+
+        Returns
+        -------
+        Stability
+        """
+        users = self._records(data)
+        sims, _ = self._free_runs(self._centred(users), self.max_lag, "measured", None)
+        return Stability.of([y + self.output_offset for y in sims], [r.z for r in users],
+                            [self.max_lag] * len(users))
 
     def residual_tests(self, data, max_lag: int = 20):
         """Billings' correlation tests of the one-step prediction errors (:func:`narmax.metrics.correlation_tests`)."""
         records = self._records(data)
-        pred = self.evaluate(records)
+        s = self.max_lag
+        parts = [one_step_record(self.terms, self.coefficients, r, s) for r in self._centred(records)]
+        errors = np.concatenate([np.where(np.isnan(o[0]), np.nan, o[1]) for o in parts])
         u = np.concatenate([r.u[:, 0] for r in records])
-        ok = ~np.isnan(pred.errors)
-        return correlation_tests(pred.errors[ok], u[ok], max_lag=max_lag)
+        ok = ~np.isnan(errors)
+        return correlation_tests(errors[ok], u[ok], max_lag=max_lag)
 
     # ------------------------------------------------------------------ reports
     def summary_frame(self) -> pd.DataFrame:
@@ -275,6 +415,8 @@ class NarmaxModel:
         for key in ("method", "n_samples", "els_iterations", "els_converged"):
             if key in self.info:
                 meta.append((key.replace("_", " ").capitalize(), str(self.info[key])))
+        if self.has_operating_point:
+            meta.append(("Operating pt", self._operating_point_text()))
         for i in range(0, len(meta), 2):
             left = f"{meta[i][0] + ':':<16}{meta[i][1]:<23}"
             right = f"{meta[i + 1][0] + ':':<16}{meta[i + 1][1]}" if i + 1 < len(meta) else ""
@@ -319,7 +461,19 @@ class NarmaxModel:
             for sign, piece in parts[1:]:
                 rhs += f" {sign} {piece}"
             rhs += " + e(n)"
+        if self.has_operating_point:
+            where = self._operating_point_text(precision)
+            if latex:
+                return f"{lhs} = {rhs} \\quad (\\text{{deviations from }} {where})"
+            return f"{lhs} = {rhs}   (deviations from {where})"
         return f"{lhs} = {rhs}"
+
+    def _operating_point_text(self, precision: int = 4) -> str:
+        """``u = 2.801, z = 5.603``: the operating point in canonical signal names."""
+        names = input_names_for(self.n_inputs)
+        parts = [f"{n} = {v:.{precision}g}" for n, v in zip(names, self.input_offsets, strict=True)]
+        parts.append(f"z = {self.output_offset:.{precision}g}")
+        return ", ".join(parts)
 
     # ------------------------------------------------------------------ JSON
     def to_dict(self) -> dict[str, Any]:
@@ -348,6 +502,8 @@ class NarmaxModel:
             "statistics": None if self.statistics is None else {
                 k: [None if np.isnan(x) else float(x) for x in v] for k, v in self.statistics.items()
             },
+            "input_offsets": arr(self.input_offsets),
+            "output_offset": float(self.output_offset),
         }
 
     @classmethod
@@ -384,6 +540,8 @@ class NarmaxModel:
             estimator=estimator,
             interval=interval,
             statistics=data.get("statistics"),
+            input_offsets=data.get("input_offsets"),  # written before operating points existed: zeros
+            output_offset=float(data.get("output_offset") or 0.0),
         )
 
     def to_json(self, **kwargs) -> str:

@@ -21,7 +21,7 @@ from .data import Record
 from .regressors import _term_column, record_signals
 from .terms import Lagged, Term
 
-__all__ = ["one_step_record", "free_run_record", "design_prediction_errors"]
+__all__ = ["Recursion", "one_step_record", "free_run_record", "output_lag", "design_prediction_errors"]
 
 
 @numba.njit(cache=True)
@@ -108,42 +108,107 @@ def _python_recurse(x, mult, fb_atoms, buf, target, start, mode, signals):
     return pred
 
 
-def _run(terms: Sequence[Term], theta: np.ndarray, record: Record, start: int, feedback: str):
-    theta = np.asarray(theta, dtype=float)
-    n = record.n_samples
-    if feedback == "e":
-        known = record_signals(record)
-        buf = np.zeros(n)
-        mode = 0
-    else:
-        known = record_signals(record, np.zeros(n))
-        buf = np.array(record.z, dtype=float)  # warm start: measured outputs before `start`
-        buf[start:] = 0.0
-        mode = 1
-    rows = n - start
-    x = np.zeros(rows)
-    cache: dict = {}
-    fb_terms, fb_atoms, fb_theta = [], [], []
-    for term, th in zip(terms, theta, strict=True):
-        if not term.involves(feedback):
-            x += th * _term_column(term, known, start, n, cache)
-            continue
-        static = [(a, p) for a, p in term.factors if feedback not in a.signals]
-        fb_terms.append(Term(static))
-        fb_atoms.append([(a, p) for a, p in term.factors if feedback in a.signals])
-        fb_theta.append(th)
-    mult = np.empty((rows, len(fb_terms)))
-    for j, (t, th) in enumerate(zip(fb_terms, fb_theta, strict=True)):
-        mult[:, j] = th * _term_column(t, known, start, n, cache)
-    target = np.asarray(record.z, dtype=float)
-    encoded = _compile_feedback(fb_atoms)
-    with np.errstate(over="ignore", invalid="ignore"):
-        if encoded is None:
-            pred = _python_recurse(x, mult, fb_atoms, buf, target, start, mode, {**known, feedback: buf})
+class Recursion:
+    """One-step or free-run recursion of fixed terms on one record, set up once.
+
+    The columns that do not depend on the fed-back signal, and the static multipliers of the terms
+    that do, are computed here once; :meth:`run` then costs one product and the compiled loop, so a
+    caller that runs the same terms on the same record for many θ (an estimator's line search, the
+    initial-state fit) pays for the regressors only once.
+
+    Parameters
+    ----------
+    terms : sequence of Term
+        The model terms.
+    record : Record
+        Inputs (and measured outputs: the targets of one-step prediction, the warm start of the free run).
+    start : int
+        First predicted sample (at least the terms' largest lag).
+    feedback : {"e", "z"}
+        ``"e"``: one-step prediction (the model's own prediction errors fed back, measured outputs as
+        regressors); ``"z"``: free run (the model's own outputs fed back, e = 0, so terms with e vanish).
+    """
+
+    def __init__(self, terms: Sequence[Term], record: Record, start: int, feedback: str) -> None:
+        if feedback not in ("e", "z"):
+            raise ValueError(f"feedback must be 'e' or 'z', got {feedback!r}")
+        self.terms = list(terms)
+        self.record = record
+        self.start = int(start)
+        self.feedback = feedback
+        n = record.n_samples
+        self.known = record_signals(record) if feedback == "e" else record_signals(record, np.zeros(n))
+        cache: dict = {}
+        rows = n - self.start
+        self.fixed_idx: list[int] = []
+        self.fb_idx: list[int] = []
+        fixed_cols, static_cols, fb_atoms = [], [], []
+        for j, term in enumerate(self.terms):
+            if not term.involves(feedback):
+                self.fixed_idx.append(j)
+                fixed_cols.append(_term_column(term, self.known, self.start, n, cache))
+                continue
+            static = Term([(a, p) for a, p in term.factors if feedback not in a.signals])
+            self.fb_idx.append(j)
+            static_cols.append(_term_column(static, self.known, self.start, n, cache))
+            fb_atoms.append([(a, p) for a, p in term.factors if feedback in a.signals])
+        self.fixed = np.column_stack(fixed_cols) if fixed_cols else np.zeros((rows, 0))
+        self.static = np.column_stack(static_cols) if static_cols else np.zeros((rows, 0))
+        self.fb_atoms = fb_atoms
+        self.encoded = _compile_feedback(fb_atoms)
+        self.target = np.asarray(record.z, dtype=float)
+
+    def run(self, theta: np.ndarray, initial: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Run the recursion at ``theta``.
+
+        Parameters
+        ----------
+        theta : ndarray
+            One coefficient per term.
+        initial : ndarray, optional
+            Free run only: the outputs at samples ``start − len(initial) … start − 1`` (default the
+            measured ones).
+
+        Returns
+        -------
+        prediction : ndarray, shape (N,)
+            Predictions for ``n >= start`` (NaN before).
+        buffer : ndarray, shape (N,)
+            The fed-back signal: prediction errors (zero before ``start``) or the simulated outputs
+            (the initial values before ``start``).
+        """
+        theta = np.asarray(theta, dtype=float)
+        n = self.record.n_samples
+        if self.feedback == "e":
+            buf = np.zeros(n)
+            mode = 0
         else:
-            pred = _recurse(x, mult, *encoded, buf, target, start, mode)
-    pred[:start] = np.nan
-    return pred, buf
+            buf = np.array(self.record.z, dtype=float)  # warm start: measured outputs before `start`
+            buf[self.start :] = 0.0
+            if initial is not None:
+                initial = np.asarray(initial, dtype=float).reshape(-1)
+                if initial.size > self.start:
+                    raise ValueError(f"{initial.size} initial values for a free run that starts at {self.start}")
+                buf[self.start - initial.size : self.start] = initial
+            mode = 1
+        x = np.zeros(n - self.start)
+        for k, j in enumerate(self.fixed_idx):  # term by term, in term order (summation order fixed)
+            x += theta[j] * self.fixed[:, k]
+        mult = self.static * theta[self.fb_idx] if self.fb_idx else np.zeros((n - self.start, 0))
+        with np.errstate(over="ignore", invalid="ignore"):
+            if self.encoded is None:
+                signals = {**self.known, self.feedback: buf}
+                pred = _python_recurse(x, mult, self.fb_atoms, buf, self.target, self.start, mode, signals)
+            else:
+                pred = _recurse(np.ascontiguousarray(x), np.ascontiguousarray(mult), *self.encoded, buf,
+                                self.target, self.start, mode)
+        pred[: self.start] = np.nan
+        return pred, buf
+
+
+def output_lag(terms: Sequence[Term]) -> int:
+    """Largest lag of the output z over ``terms``: the length of the free run's initial state (0: none)."""
+    return max((t.max_lag("z") for t in terms if t.involves("z")), default=0)
 
 
 def one_step_record(terms: Sequence[Term], theta: np.ndarray, record: Record, start: int):
@@ -155,20 +220,34 @@ def one_step_record(terms: Sequence[Term], theta: np.ndarray, record: Record, st
         ``prediction[n]`` for ``n >= start`` (NaN before), and the prediction errors
         ``z - prediction`` (zero before ``start``: the pre-sample convention).
     """
-    pred, eps = _run(terms, theta, record, start, "e")
-    return pred, eps
+    return Recursion(terms, record, start, "e").run(theta)
 
 
-def free_run_record(terms: Sequence[Term], theta: np.ndarray, record: Record, start: int) -> np.ndarray:
-    """Free-run simulation on one record (own past outputs, e = 0, measured outputs before ``start``).
+def free_run_record(
+    terms: Sequence[Term], theta: np.ndarray, record: Record, start: int, initial: np.ndarray | None = None
+) -> np.ndarray:
+    """Free-run simulation on one record (own past outputs, e = 0).
+
+    Parameters
+    ----------
+    terms : sequence of Term
+        Model terms.
+    theta : ndarray
+        Coefficients.
+    record : Record
+        Inputs (the measured outputs are used only before ``start``, as initial conditions).
+    start : int
+        First simulated sample.
+    initial : ndarray, optional
+        Outputs at samples ``start − len(initial) … start − 1`` to start from instead of the measured
+        ones (an estimated initial state).
 
     Returns
     -------
     ndarray, shape (N,)
         Simulated output for ``n >= start`` (NaN before).
     """
-    pred, _ = _run(terms, theta, record, start, "z")
-    return pred
+    return Recursion(terms, record, start, "z").run(theta, initial)[0]
 
 
 def design_prediction_errors(design, columns, theta: np.ndarray) -> np.ndarray:

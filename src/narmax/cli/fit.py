@@ -11,7 +11,16 @@ from .data_options import DataOptions, data_options
 from .methods import METHODS_HELP, list_methods_option
 from .output import echo_warnings, write_json
 
-__all__ = ["fit"]
+__all__ = ["fit", "fit_line"]
+
+
+def fit_line(fit: dict) -> str:
+    """The figures of a metric dict on one line, with how the free run was started."""
+    from ..metrics import FIT_KEYS
+
+    figures = ", ".join(f"{k} {fit[k]:.2f} %" for k in FIT_KEYS)
+    how = "estimated initial state" if fit.get("initial") == "estimate" else "measured initial state"
+    return f"{figures} (free run from the {how})"
 
 
 @click.command("fit")
@@ -25,13 +34,18 @@ __all__ = ["fit"]
 @click.option("--n-bootstrap", type=int, default=100, show_default=True, help="Bootstrap replicates B.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of every random draw.")
 @click.option("--max-iter", type=click.IntRange(min=1), default=50, show_default=True, help="ELS iteration limit.")
-@click.option("--estimator", type=click.Choice(["auto", "els", "pem"]), default="auto", show_default=True,
-              help="Estimator of models with noise terms: ELS, prediction error (Gauss-Newton), or ELS that "
-                   "switches to prediction error when it does not converge.")
+@click.option("--estimator", type=click.Choice(["auto", "els", "pem", "simulation"]), default="auto",
+              show_default=True,
+              help="Estimator: ELS, prediction error (Gauss-Newton), ELS that switches to prediction error when it "
+                   "does not converge (auto), or simulation error (decisions on auto fits, the returned model "
+                   "re-estimated to minimise its free-run error).")
+@click.option("--operating-point", type=click.Choice(["auto", "mean", "none"]), default="auto", show_default=True,
+              help="Offsets taken out of the data: auto centres each signal whose |mean| exceeds half its std, "
+                   "mean every signal, none no signal. The model reports them and works in the data's units.")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the result JSON here.")
 @click.option("--model-out", type=click.Path(dir_okay=False), help="Write the model JSON (load with NarmaxModel.load).")
 def fit(path: str, data: DataOptions, spec: str, method: str, alpha: float, n_bootstrap: int, seed: int,
-        max_iter: int, estimator: str, json_path: str | None, model_out: str | None) -> None:
+        max_iter: int, estimator: str, operating_point: str, json_path: str | None, model_out: str | None) -> None:
     """Structure detection (or, with --method none, estimation of the whole candidate set) on DATA.
 
     DATA is a CSV, MAT or Parquet file.
@@ -42,19 +56,21 @@ def fit(path: str, data: DataOptions, spec: str, method: str, alpha: float, n_bo
     record, val_rec, _ = data.load(path)
     val = None if val_rec is None else [val_rec]
     est = NarmaxRegressor(candidates=spec, method=method, alpha=alpha, n_bootstrap=n_bootstrap, seed=seed,
-                          max_iter=max_iter, method_options={"estimator": estimator})
+                          max_iter=max_iter, method_options={"estimator": estimator}, operating_point=operating_point)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         est.fit([record])
     messages = [str(w.message) for w in caught]
-    echo_warnings(messages)
     result = fit_result_dict(est, [record], val, elapsed_s=time.perf_counter() - t0)
+    stability = est.model_.stability([record])
+    if not stability.bounded:
+        messages.append(stability.message())
+    echo_warnings(messages)
     result["warnings"] = messages
     click.echo(est.model_.equation())
-    fit_line = ", ".join(f"{k} {v:.2f} %" for k, v in result["fit"].items())
-    click.echo(f"identification: {fit_line}")
+    click.echo(f"identification: {fit_line(result['fit'])}")
     if val is not None:
-        click.echo("validation:     " + ", ".join(f"{k} {v:.2f} %" for k, v in result["validation_fit"].items()))
+        click.echo(f"validation:     {fit_line(result['validation_fit'])}")
     write_json(json_path, result)
     if model_out:
         est.model_.save(model_out)

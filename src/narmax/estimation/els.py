@@ -22,6 +22,7 @@ from .els_loop import ConvergenceWarning, divergence_limit, els_loop, warn_not_c
 from .lstsq import LSFit, lstsq_qr
 from .pem import PEM_MAX_ITER, pem_fit
 from .results import ELSResult, PEMResult
+from .simulation import SimulationResult, simulation_refit
 from .submodel import SubsetFitter
 from .switch import els_stall_window, estimator_from_refine, hands_over, raises_on_divergence
 
@@ -42,7 +43,7 @@ def extended_least_squares(
     cache: FitCache | None = None,
     refine: str | None = None,
     auto_switch: int | None = None,
-) -> ELSResult | PEMResult:
+) -> ELSResult | PEMResult | SimulationResult:
     """Extended least squares (Sec. III): iterate prediction errors → noise regressors → refit.
 
     Parameters
@@ -76,6 +77,8 @@ def extended_least_squares(
         squares on the process terms, like the first fit of a structure detection with
         ``estimator="pem"`` (the stalled ELS estimate can be tens of standard errors off).  With
         ``"auto"`` a failed prediction-error fit falls back to the ELS estimate with a warning.
+        ``"simulation"``: the ``"auto"`` estimate re-estimated by simulation error
+        (:func:`narmax.estimation.simulation.simulation_refit`; noise terms held).
     stall_window : int, default 8
         Plain ELS stops early (not converged) when the smallest relative change of the last
         ``stall_window`` iterations is no smaller than half the smallest change before them: the
@@ -89,8 +92,8 @@ def extended_least_squares(
 
     Returns
     -------
-    ELSResult or PEMResult
-        ``.estimator`` says which: ``"ls"`` (no noise terms), ``"els"`` or ``"pem"``.
+    ELSResult, PEMResult or SimulationResult
+        ``.estimator`` says which: ``"ls"`` (no noise terms), ``"els"``, ``"pem"`` or ``"simulation"``.
 
     Raises
     ------
@@ -100,6 +103,11 @@ def extended_least_squares(
         If the prediction errors of plain ELS become non-finite or grow beyond 10⁶ times the output energy.
     """
     est = estimator_from_refine(estimator, refine)
+    if est == "simulation":
+        start = extended_least_squares(design, columns, max_iter=max_iter, tol=tol, initial_errors=initial_errors,
+                                       warn=warn, residuals=residuals, estimator="auto", stall_window=stall_window,
+                                       cache=cache, auto_switch=auto_switch)
+        return simulation_refit(design, start)
     if auto_switch is not None:
         warnings.warn("auto_switch is deprecated and ignored (see narmax.estimation.switch)", DeprecationWarning,
                       stacklevel=2)

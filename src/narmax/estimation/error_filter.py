@@ -30,6 +30,8 @@ from ..terms import BasisCall, Lagged
 
 __all__ = [
     "prediction_errors",
+    "term_derivative",
+    "lag_coefficients",
     "gradient",
     "filter_coefficients",
     "ar_filter",
@@ -42,12 +44,38 @@ __all__ = [
 prediction_errors = design_prediction_errors
 
 
-def _term_derivative(term, lag: int, signals, start: int, stop: int, cache) -> np.ndarray | None:
-    """∂term(n)/∂e(n − lag) on rows start…stop−1 (None when the term does not depend on it)."""
+def term_derivative(
+    term, lag: int, signals, start: int, stop: int, cache, signal: str = "e"
+) -> np.ndarray | None:
+    """∂term(n)/∂signal(n − lag) on rows start…stop−1 (None when the term does not depend on it).
+
+    The one derivative of the library's recursions: with ``signal="e"`` it gives the prediction-error
+    gradient's filter (:func:`filter_coefficients`), with ``signal="z"`` — evaluated on the simulated
+    output — the free-run sensitivity filter of :mod:`narmax.estimation.simulation`.
+
+    Parameters
+    ----------
+    term : Term
+        The term.
+    lag : int
+        Lag of the signal value the derivative is taken with respect to.
+    signals : dict
+        Full-length signals by canonical name (``signal`` holds the fed-back values).
+    start, stop : int
+        Rows.
+    cache : dict
+        Atom columns of these signals and rows (shared between calls on the same signals).
+    signal : {"e", "z"}, default "e"
+        The fed-back signal.
+
+    Returns
+    -------
+    ndarray or None
+    """
     total = None
     factors = term.factors
     for i, (atom, power) in enumerate(factors):
-        d = _atom_derivative(atom, lag, signals, start, stop, cache)
+        d = _atom_derivative(atom, lag, signals, start, stop, cache, signal)
         if d is None:
             continue
         v = _atom_column(atom, signals, start, stop, cache)
@@ -59,13 +87,13 @@ def _term_derivative(term, lag: int, signals, start: int, stop: int, cache) -> n
     return total
 
 
-def _atom_derivative(atom, lag: int, signals, start: int, stop: int, cache) -> np.ndarray | None:
+def _atom_derivative(atom, lag: int, signals, start: int, stop: int, cache, signal: str) -> np.ndarray | None:
     if isinstance(atom, Lagged):
-        if atom.signal == "e" and atom.lag == lag:
+        if atom.signal == signal and atom.lag == lag:
             return np.ones(stop - start)
         return None
     assert isinstance(atom, BasisCall)
-    inner_d = _term_derivative(atom.inner, lag, signals, start, stop, cache)
+    inner_d = term_derivative(atom.inner, lag, signals, start, stop, cache, signal)
     if inner_d is None:
         return None
     x = _term_column(atom.inner, signals, start, stop, cache)
@@ -73,6 +101,40 @@ def _atom_derivative(atom, lag: int, signals, start: int, stop: int, cache) -> n
     f = atom.basis.func
     slope = (np.asarray(f(x + h, atom.param), float) - np.asarray(f(x - h, atom.param), float)) / (2.0 * h)
     return slope * inner_d
+
+
+def lag_coefficients(
+    terms, theta: np.ndarray, signals, signal: str, lags, start: int, stop: int
+) -> np.ndarray:
+    """a_k(n) = Σ_j θ_j ∂ψ_j(n)/∂signal(n − lag_k) on rows start…stop−1 of one record.
+
+    Parameters
+    ----------
+    terms : sequence of Term
+        The terms ψ_j.
+    theta : ndarray
+        Their coefficients.
+    signals : dict
+        Full-length signals by canonical name (``signal`` holds the fed-back values).
+    signal : {"e", "z"}
+        The fed-back signal.
+    lags : sequence of int
+        The lags k.
+    start, stop : int
+        Rows.
+
+    Returns
+    -------
+    ndarray, shape (len(lags), stop − start)
+    """
+    a = np.zeros((len(lags), stop - start))
+    cache: dict = {}
+    for li, lag in enumerate(lags):
+        for term, th in zip(terms, theta, strict=True):
+            d = term_derivative(term, lag, signals, start, stop, cache, signal)
+            if d is not None:
+                a[li] += th * d
+    return a
 
 
 def basis_of_errors(term) -> bool:
@@ -126,14 +188,10 @@ def filter_coefficients(
     if not noise:
         return np.array(lags, dtype=int), a
     padded = design.pad_errors(eps)
+    terms = [design.terms[c] for c, _ in noise]
+    coefs = np.array([th for _, th in noise])
     for r, e_full, lo, hi in zip(design.records, padded, design.offsets[:-1], design.offsets[1:], strict=True):
-        sig = record_signals(r, e_full)
-        cache: dict = {}
-        for li, lag in enumerate(lags):
-            for c, th in noise:
-                d = _term_derivative(design.terms[c], lag, sig, design.max_lag, r.n_samples, cache)
-                if d is not None:
-                    a[li, lo:hi] += th * d
+        a[:, lo:hi] = lag_coefficients(terms, coefs, record_signals(r, e_full), "e", lags, design.max_lag, r.n_samples)
     return np.array(lags, dtype=int), a
 
 

@@ -180,4 +180,5 @@ class PEMResult(_Common):
 
 
 EstimationResult = ELSResult | PEMResult
-"""The result of any estimate: :class:`ELSResult` or :class:`PEMResult` (check ``.estimator``, not the type)."""
+"""The result of a one-step estimate: :class:`ELSResult` or :class:`PEMResult` (check ``.estimator``, not the
+type); a simulation-error estimate is a :class:`narmax.estimation.simulation.SimulationResult`."""

@@ -47,7 +47,7 @@ from .fits import SubModelFit, SubsetFit
 from .lstsq import check_full_rank, numerical_rank
 from .pem import PEM_MAX_ITER, PEM_STEP_TOL, PemFit, burn_in_mask, pem_fit
 from .results import ELSResult, PEMResult
-from .switch import check_estimator, els_stall_window, hands_over, raises_on_divergence
+from .switch import els_stall_window, hands_over, one_step_estimator, raises_on_divergence
 
 __all__ = ["SubsetFitter", "COARSE_ROWS"]
 
@@ -67,8 +67,9 @@ class SubsetFitter:
         :func:`narmax.estimation.extended_least_squares`).
     stall_window : int, default 8
         Plain ELS stops early when it oscillates (:func:`narmax.estimation.els_loop.stalled`).
-    estimator : {"auto", "els", "pem"}, default "els"
-        How sub-models with noise terms are estimated (:mod:`narmax.estimation.switch`): ELS (the
+    estimator : {"auto", "els", "pem", "simulation"}, default "els"
+        How sub-models with noise terms are estimated (:mod:`narmax.estimation.switch`; ``"simulation"``
+        fits its sub-models as ``"auto"``: the simulation-error re-estimate is of the returned model): ELS (the
         paper's); prediction error by Gauss–Newton (:func:`narmax.estimation.pem.pem_fit`); or
         ``"auto"``: ELS, and prediction error from the first sub-model on which ELS stalls, diverges or
         hits its iteration limit (ELS's convergence condition is a property of the data's noise model,
@@ -100,8 +101,8 @@ class SubsetFitter:
     ) -> None:
         if residuals not in ("regression", "recursive"):
             raise ParameterError(f"residuals must be 'regression' or 'recursive', got {residuals!r}")
-        self.estimator = check_estimator(estimator)
-        self.use_pem = estimator == "pem"
+        self.estimator = one_step_estimator(estimator)  # "simulation": one-step fits by "auto" (see switch)
+        self.use_pem = self.estimator == "pem"
         self.cache = FitCache() if cache is None else cache
         self.n_pem = 0
         self.pem_keep: np.ndarray | None = None

@@ -11,6 +11,15 @@ and ``narmax fit --estimator`` — takes ``estimator`` from :data:`ESTIMATORS`:
     (:func:`narmax.estimation.pem.pem_fit`).
 ``"auto"``
     ELS, handed over to prediction error when it fails.
+``"simulation"``
+    Simulation error (output error): the coefficients of the process terms minimise the free-run
+    error (:func:`narmax.estimation.simulation.simulation_fit`, Levenberg–Marquardt with the analytic
+    sensitivity recursion), started from the ``"auto"`` estimate.  In structure detection every
+    *decision* is still taken on one-step fits (the sub-model fitter runs ``"auto"``: the tests are
+    statements about one-step estimates, and a free-run fit per tested sub-model would cost a
+    Levenberg–Marquardt run each); the model a method *returns* — and every path model scored by a
+    free-run selection — is re-estimated by simulation error.  Noise terms do not enter the free run:
+    their coefficients stay at the one-step estimate.
 
 **The switch rule.**  Under ``"auto"`` ELS hands over as soon as it *stalls* (the last
 :data:`AUTO_STALL_WINDOW` iterations made no progress on the ones before), *diverges* (its residual
@@ -20,7 +29,7 @@ data's noise model, so one failure predicts the next.  (``extended_least_squares
 used to follow a second rule, "hand over after 10 ELS iterations"; this one replaces it.)
 
 Results name the estimator that actually produced them: ``"ls"`` (no noise terms, so ELS is plain
-least squares), ``"els"`` or ``"pem"``.
+least squares), ``"els"``, ``"pem"`` or ``"simulation"``.
 """
 
 from __future__ import annotations
@@ -35,16 +44,20 @@ __all__ = [
     "RESULT_ESTIMATORS",
     "AUTO_STALL_WINDOW",
     "check_estimator",
+    "one_step_estimator",
     "estimator_from_refine",
     "els_stall_window",
     "raises_on_divergence",
     "hands_over",
 ]
 
-ESTIMATORS = ("auto", "els", "pem")
+ESTIMATORS = ("auto", "els", "pem", "simulation")
 """Values of the ``estimator`` option."""
 
-RESULT_ESTIMATORS = ("ls", "els", "pem")
+ONE_STEP_ESTIMATORS = ("auto", "els", "pem")
+"""The estimators of one-step fits (what the sub-model fitter runs)."""
+
+RESULT_ESTIMATORS = ("ls", "els", "pem", "simulation")
 """Values of the ``estimator`` field of a result: the estimator that produced it."""
 
 AUTO_STALL_WINDOW = 4
@@ -76,6 +89,22 @@ def check_estimator(estimator: str, what: str = "estimator") -> str:
     if estimator not in ESTIMATORS:
         raise ParameterError(f"{what} must be one of {', '.join(ESTIMATORS)}; got {estimator!r}")
     return estimator
+
+
+def one_step_estimator(estimator: str) -> str:
+    """The estimator of the one-step fits behind ``estimator``: ``"auto"`` for ``"simulation"``, else itself.
+
+    Parameters
+    ----------
+    estimator : str
+        One of :data:`ESTIMATORS`.
+
+    Returns
+    -------
+    str
+        One of :data:`ONE_STEP_ESTIMATORS`.
+    """
+    return "auto" if check_estimator(estimator) == "simulation" else estimator
 
 
 def estimator_from_refine(estimator: str | None, refine: str | None, default: str = "els") -> str:

@@ -12,6 +12,11 @@ behind every default):
 ``frols+ttest``      FROLS pre-selection, then t-test backward elimination
 ``none``             estimation of the whole candidate set
 
+With ``estimator="simulation"`` every method takes its decisions on one-step fits (``"auto"``) and the
+model it returns is re-estimated by simulation error (:func:`narmax.estimation.simulation.simulation_refit`):
+``fit`` is then a :class:`~narmax.estimation.SimulationResult`, the intervals are its t intervals
+(``interval="t"``), and the selection's own statistics stay in ``statistics``.
+
 The registry itself is :mod:`narmax.selection.registry`, the result types :mod:`narmax.selection.results`
 (both re-exported here, where they used to live).
 """
@@ -26,6 +31,7 @@ import numpy as np
 
 from ..errors import NarmaxError, ParameterError
 from ..estimation import FitCache, check_alpha
+from ..estimation.simulation import simulation_refit
 from ..parallel import single_threaded_blas
 from ..regressors import Design
 from ..terms import Term
@@ -123,10 +129,13 @@ def select_structure(
     forced_idx = resolve_forced(design, forced)
     cache = FitCache() if cache is None else cache
     t0 = time.perf_counter()
+    simulation = options.get("estimator") == "simulation"
     with single_threaded_blas():
         result = func(
             design, alpha=alpha, n_bootstrap=n_bootstrap, seed=seed, forced=forced_idx, cache=cache, **options
         )
+        if simulation and result.fit.estimator != "simulation":
+            result = _simulation_estimate(design, result, alpha)
     result.info.elapsed_s = time.perf_counter() - t0
     if not result.info.method:
         result.info.method = method
@@ -138,4 +147,18 @@ def select_structure(
         result.info.els_iterations = int(result.fit.iterations)
         result.info.pem_iterations = int(result.fit.pem_iterations)
         result.info.els_converged = bool(result.fit.converged)
+    return result
+
+
+def _simulation_estimate(design: Design, result: SelectionResult, alpha: float) -> SelectionResult:
+    """``result`` with its model re-estimated by simulation error (t intervals of that estimate)."""
+    one_step = result.fit
+    fit = simulation_refit(design, one_step)
+    result.fit = fit
+    result.std_errors, result.ci_low, result.ci_high = t_intervals(fit, alpha)
+    result.interval = "t"
+    result.info.estimator = "simulation"
+    result.info.details["one_step_estimator"] = one_step.estimator
+    result.info.details["simulation_iterations"] = int(fit.iterations)
+    result.info.details["simulation_converged"] = bool(fit.converged)
     return result
