@@ -92,12 +92,13 @@ def test_rank_deficient_names_dependent_terms():
     design = Design(parse_terms(["1", "u(n-1)", "u(n-1)^2"]), Record(np.ones(300) * 2.0, z))
     with pytest.raises(RankDeficientError, match="linear combination of") as info:
         extended_least_squares(design)
-    # with u constant all three columns are proportional: one independent column; pivoting keeps the
-    # largest, u(n-1)^2 (= 4), and names the first dependent column through it, listing every dependent one
+    # with u constant all three columns are proportional: one independent column; the QR pivots on the
+    # equilibrated columns (all of norm 1: units do not decide), keeps the first, 1, and names the first
+    # dependent column through it, listing every dependent one
     msg = str(info.value)
     assert "(1 of 3 independent columns)" in msg, msg
-    assert set(info.value.dependent_terms) == {"u(n-1)", "u(n-1)^2"}
-    assert "dependent columns: 'u(n-1)', '1'" in msg, msg
+    assert set(info.value.dependent_terms) == {"u(n-1)", "1"}
+    assert "dependent columns: 'u(n-1)', 'u(n-1)^2'" in msg, msg
     design = Design(parse_terms(["u(n-1)", "u(n-2)", "z(n-1)"]), Record(np.column_stack([u]), z))
     psi = design.matrix()
     psi[:, 2] = 2 * psi[:, 0] - psi[:, 1]

@@ -8,6 +8,12 @@ The rank of a pivoted triangular factor is decided here, and only here (:func:`n
 |R_kk| against ``max(N, p)·eps·|R_00|``.  :func:`lstsq_qr` and the sub-model solver of
 :mod:`narmax.estimation.submodel` both use it, and both raise through :func:`raise_rank_deficient`,
 which names the dependent terms.
+
+Both factorise the *equilibrated* matrix (:func:`equilibrated_qr`): every column divided by its norm
+before the pivoted QR, so that the pivot order and the rank decision do not depend on the units of the
+data.  (A polynomial candidate set of a record in millivolts has columns 10⁹ times larger than the
+constant; unscaled, a rank test relative to the largest pivot would call the constant dependent.)  The
+factor handed on is scaled back, ``Ψ[:, perm] = Q·R``, so everything downstream sees an ordinary pivoted QR.
 """
 
 from __future__ import annotations
@@ -20,7 +26,7 @@ import scipy.linalg
 
 from ..errors import RankDeficientError
 
-__all__ = ["LSFit", "lstsq_qr", "numerical_rank", "check_full_rank", "raise_rank_deficient"]
+__all__ = ["LSFit", "lstsq_qr", "equilibrated_qr", "numerical_rank", "check_full_rank", "raise_rank_deficient"]
 
 _EPS = np.finfo(float).eps
 
@@ -86,6 +92,32 @@ def unscaled_covariance(r: np.ndarray, perm: np.ndarray) -> np.ndarray:
     cov = np.empty((p, p))
     cov[np.ix_(perm, perm)] = rinv @ rinv.T
     return cov
+
+
+def equilibrated_qr(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Column-pivoted QR of ``a`` with its columns scaled to unit norm first.
+
+    Parameters
+    ----------
+    a : ndarray, shape (N, p)
+        The matrix.
+
+    Returns
+    -------
+    q : ndarray, shape (N, min(N, p))
+        Orthonormal factor.
+    r_scaled : ndarray
+        Triangular factor of the equilibrated matrix: ``(a / d)[:, perm] = q @ r_scaled`` (its diagonal is
+        what the rank test reads: invariant to the scaling of the columns).
+    perm : ndarray of int
+        Column pivoting.
+    d : ndarray, shape (p,)
+        Column norms (1 for a zero column); ``a[:, perm] = q @ (r_scaled * d[perm])``.
+    """
+    d = np.sqrt(np.einsum("ij,ij->j", a, a))
+    d = np.where((d > 0) & np.isfinite(d), d, 1.0)
+    q, r, perm = scipy.linalg.qr(a / d, mode="economic", pivoting=True, check_finite=False)
+    return q, r, perm, d
 
 
 def numerical_rank(diag: np.ndarray, n: int, rtol: float | None = None) -> int:
@@ -165,10 +197,11 @@ def lstsq_qr(psi: np.ndarray, y: np.ndarray, names: Sequence[str] | None = None,
         res = np.asarray(y, dtype=float).copy()
         rss = float(res @ res)
         return LSFit(np.zeros(0), res, rss, n, rss / n, np.zeros((n, 0)), np.zeros((0, 0)), np.zeros(0, int))
-    q, r, perm = scipy.linalg.qr(psi, mode="economic", pivoting=True, check_finite=False)
-    check_full_rank(r, perm, n, names, rtol)
+    q, r_scaled, perm, d = equilibrated_qr(psi)
+    check_full_rank(r_scaled, perm, n, names, rtol)
     qty = q.T @ y
-    coef_perm = scipy.linalg.solve_triangular(r, qty, check_finite=False)
+    coef_perm = scipy.linalg.solve_triangular(r_scaled, qty, check_finite=False) / d[perm]
+    r = r_scaled * d[perm][None, :]
     theta = np.empty(p)
     theta[perm] = coef_perm
     residuals = y - psi @ theta

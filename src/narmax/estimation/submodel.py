@@ -44,7 +44,7 @@ from ..regressors import Design, _term_column, record_signals
 from .cache import FitCache
 from .els_loop import divergence_limit, els_loop, warn_not_converged
 from .fits import SubModelFit, SubsetFit
-from .lstsq import check_full_rank, numerical_rank
+from .lstsq import check_full_rank, equilibrated_qr, numerical_rank
 from .pem import PEM_MAX_ITER, PEM_STEP_TOL, PemFit, burn_in_mask, pem_fit
 from .results import ELSResult, PEMResult
 from .switch import els_stall_window, hands_over, one_step_estimator, raises_on_divergence
@@ -120,10 +120,11 @@ class SubsetFitter:
         xp = design.matrix(None, self.proc)
         self.kp = int(self.proc.size)
         if self.kp:
-            q, r, perm = scipy.linalg.qr(xp, mode="economic", pivoting=True, check_finite=False)
+            # equilibrated: pivot order and rank test independent of the columns' units
+            q, r, perm, d = equilibrated_qr(xp)
             self.q0 = np.ascontiguousarray(q)
             self.r0 = np.empty_like(r)
-            self.r0[:, perm] = r
+            self.r0[:, perm] = r * d[perm][None, :]  # coordinates of the columns themselves in the basis q0
             self.r0_diag_perm = np.abs(np.diag(r))
             self.perm0 = perm
         else:
@@ -340,10 +341,11 @@ class SubsetFitter:
                 pa=np.zeros(0, dtype=int),
                 **extra,
             )
-        qa, ra, pa = scipy.linalg.qr(t, mode="economic", pivoting=True, check_finite=False)
-        # the rank rule of lstsq_qr: relative to the largest pivot, with tolerance max(N, k)·eps
+        qa, ra, pa, dt = equilibrated_qr(t)
+        # the rank rule of lstsq_qr (on the equilibrated factor): relative to the largest pivot, tolerance max(N, k)·eps
         check_full_rank(ra, pa, self.n, [self.names[c] for c in cols])
-        coef = scipy.linalg.solve_triangular(ra, qa.T @ b, check_finite=False)
+        coef = scipy.linalg.solve_triangular(ra, qa.T @ b, check_finite=False) / dt[pa]
+        ra = ra * dt[pa][None, :]  # T[:, pa] = qa @ ra
         theta = np.empty(k)
         theta[pa] = coef
         is_noise = self.noise_mask[cols]
