@@ -12,13 +12,15 @@ the true coefficients.  For every record the script prints the validation free-r
   ``--windows`` (``all`` = the whole record),
 * the true coefficients under the same rules (the ceiling),
 
-and, with ``--estimators``, the same models re-estimated by simulation error (``simulation``: measured
-initial state during the fit, ``simulation+x0``: initial state estimated jointly with θ).
+and, with ``--estimators``, the same models re-estimated by simulation error
+(:func:`narmax.estimation.simulation.simulation_refit`, what ``estimator="simulation"`` runs):
+``simulation`` with the library's default (initial state estimated jointly with θ, two starts),
+``simulation/measured`` with the measured initial state during the fit.
 
 Usage::
 
     .venv/bin/python benchmarks/bench_initial_state.py                       # the issue's 10 records
-    .venv/bin/python benchmarks/bench_initial_state.py --windows 50,200,1000,all --estimators auto,simulation
+    .venv/bin/python benchmarks/bench_initial_state.py --windows 50,1000,all --estimators auto,simulation
     .venv/bin/python benchmarks/bench_initial_state.py --json /tmp/initial.json
 """
 
@@ -36,7 +38,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
 from narmax import NarmaxModel, NarmaxRegressor, Record  # noqa: E402
-from narmax.estimation import simulation_fit  # noqa: E402
+from narmax.estimation.simulation import simulation_refit  # noqa: E402
 from narmax.metrics import vaf  # noqa: E402
 from narmax.systems.aeroelastic import AeroelasticSystem  # noqa: E402
 
@@ -80,8 +82,10 @@ def run(ns: list[int], seeds: list[int], snr_db: float, windows: list[str], esti
                 if name == "auto":
                     fitted = model
                 else:
-                    initial = "estimate" if name == "simulation+x0" else "measured"
-                    res = simulation_fit(model.terms, [ident], model.coefficients, initial=initial)
+                    initial = "measured" if name == "simulation/measured" else "estimate"
+                    with warnings.catch_warnings():
+                        warnings.simplefilter("ignore")
+                        res = simulation_refit(est.design_, est.selection_.fit, initial=initial)
                     fitted = NarmaxModel(model.terms, res.theta)
                 row[name] = figures(fitted, valid, windows)
             row["elapsed_s"] = time.perf_counter() - t0
@@ -114,7 +118,7 @@ def main() -> int:
     ap.add_argument("--snr-db", type=float, default=10.0)
     ap.add_argument("--windows", default="50,100,200,500,1000,2000,all",
                     help="initial-state windows W (samples; 'all' = the whole record)")
-    ap.add_argument("--estimators", default="auto", help="auto, simulation, simulation+x0 (comma separated)")
+    ap.add_argument("--estimators", default="auto", help="auto, simulation, simulation/measured (comma separated)")
     ap.add_argument("--json", default=None, help="write the rows as JSON")
     args = ap.parse_args()
     ns = [int(v) for v in args.n.split(",")]

@@ -91,14 +91,15 @@ def test_simulation_fit_is_unbiased_on_output_error_data_where_least_squares_is_
     assert np.max(z_sim) < 4
     assert sim.cost < sim.cost_start
     assert sim.conf_int().shape == (4, 2) and sim.cov_params().shape == (4, 4)
-    assert sim.dof == rec.n_samples - 2 - 4
+    assert sim.initial == "estimate" and sim.n_state == 2
+    assert sim.dof == rec.n_samples - 2 - 4 - 2  # rows − coefficients − initial state
 
 
 def test_joint_initial_state_and_several_records():
     rec, names, truth = _oe_system(1600, 2)
     parts = [rec.slice(0, 800), rec.slice(800)]
-    start = simulation_fit(names, parts, truth * 0.9)
-    joint = simulation_fit(names, parts, truth * 0.9, initial="estimate")
+    start = simulation_fit(names, parts, truth * 0.9, initial="measured")
+    joint = simulation_fit(names, parts, truth * 0.9)
     assert joint.n_state == 2 * 2 and len(joint.initial_states) == 2
     assert joint.dof == start.dof - 4
     assert joint.cost <= start.cost + 1e-9
@@ -180,3 +181,16 @@ def test_selection_with_the_simulation_estimator_returns_a_simulation_fit():
                           method_options={"estimator": "simulation"}).fit(rec.u[:, 0], rec.z)
     assert est.model_.estimator == "simulation"
     assert est.score(rec.u[:, 0], rec.z) > 0.5
+
+
+def test_alternative_starts_keep_the_lowest_free_run_error():
+    rec, names, truth = _oe_system(800, 9)
+    diverging = np.array([1.3, 0.2, 1.0, 0.3])
+    res = simulation_fit(names, [rec], diverging, alternatives=[truth * 0.8])
+    assert res.start_index == 1 and res.stop == "converged"
+    np.testing.assert_allclose(res.theta, simulation_fit(names, [rec], truth * 0.8).theta, rtol=1e-12)
+    both = simulation_fit(names, [rec], truth * 0.8, alternatives=[truth * 0.95])
+    alone = [simulation_fit(names, [rec], s) for s in (truth * 0.8, truth * 0.95)]
+    assert both.cost == min(a.cost for a in alone)
+    with pytest.raises(SimulationDivergenceError):
+        simulation_fit(names, [rec], diverging, alternatives=[diverging * 1.01])

@@ -29,6 +29,8 @@ held at the start's values (with the start's covariance), which keeps the model'
 
 from __future__ import annotations
 
+import contextlib
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -38,10 +40,13 @@ import scipy.linalg
 from ..data import Record, as_records
 from ..errors import DataError, ParameterError, RankDeficientError, SimulationDivergenceError
 from ..metrics import free_run_band, leaves_band
+from ..parallel import single_threaded_blas
 from ..recursion import Recursion, output_lag
 from ..regressors import Design, evaluate_terms, record_signals
 from ..terms import Term, parse_terms
+from .els_loop import ConvergenceWarning
 from .error_filter import ar_filter, lag_coefficients
+from .lstsq import lstsq_qr
 from .statistics import ResultStatistics
 
 __all__ = [
@@ -147,8 +152,13 @@ class SimulationResult(ResultStatistics):
         Covariance of the start (held coefficients keep their part of it).
     start_estimator : str or None
         The estimator that produced the start (``"ls"``, ``"els"``, ``"pem"``).
+    start_index : int
+        Which start the estimate came from (0: the given one; see ``alternatives`` of :func:`simulation_fit`).
     one_step_iterations : int
         Iterations of that start (ELS refits or Gauss–Newton steps).
+    stop : {"converged", "limit", "unstable"}
+        Why the iteration ended: the convergence test held (or no descent was left), the iteration limit,
+        or a linearised free run that is not finite.
     estimator : str
         ``"simulation"``.
     """
@@ -164,13 +174,15 @@ class SimulationResult(ResultStatistics):
     changes: list[float] = field(default_factory=list)
     cost_start: float = float("nan")
     cost: float = float("nan")
-    initial: str = "measured"
+    initial: str = "estimate"
     initial_states: list[np.ndarray] = field(default_factory=list)
     n_state: int = 0
     start: int = 0
     start_covariance: np.ndarray | None = None
     start_estimator: str | None = None
+    start_index: int = 0
     one_step_iterations: int = 0
+    stop: str = "converged"
     estimator: str = "simulation"
 
     excluded_rows = 0
@@ -363,12 +375,13 @@ class FreeRunProblem:
         return s[keep]
 
 
-def _scaled_qr(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Column norms d and the QR factors of S / d (S = Q R diag(d))."""
+def _scaled_factor(s: np.ndarray, eps: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Column norms d of S, the triangular factor R of S / d = QR and Qᵀε (one QR of [S / d | ε], no Q formed)."""
     d = np.sqrt(np.einsum("ij,ij->j", s, s))
-    d = np.where(d > 0, d, 1.0)
-    q, r = np.linalg.qr(s / d)
-    return d, q, r
+    d = np.where((d > 0) & np.isfinite(d), d, 1.0)
+    k = s.shape[1]
+    aug = scipy.linalg.qr(np.column_stack([s / d, eps]), mode="r", check_finite=False)[0]
+    return d, aug[:k, :k], aug[:k, k]
 
 
 def _lm_step(r: np.ndarray, qtr: np.ndarray, d: np.ndarray, lam: float) -> np.ndarray:
@@ -402,12 +415,13 @@ def simulation_fit(
     theta0: np.ndarray,
     *,
     start: int | None = None,
-    initial: str = "measured",
+    initial: str = "estimate",
     free: np.ndarray | None = None,
     max_iter: int = SIMULATION_MAX_ITER,
     step_tol: float = SIMULATION_STEP_TOL,
     start_covariance: np.ndarray | None = None,
     columns: np.ndarray | None = None,
+    alternatives: Sequence[np.ndarray] = (),
 ) -> SimulationResult:
     """Simulation-error estimate of the process-term coefficients, from ``theta0`` (Levenberg–Marquardt).
 
@@ -421,19 +435,25 @@ def simulation_fit(
         Start (a one-step estimate).
     start : int, optional
         First simulated sample of every record (default the terms' largest lag).
-    initial : {"measured", "estimate"}, default "measured"
-        Free-run initial state during the fit: the measured outputs before ``start``, or estimated
-        jointly with θ (``L_z`` values per record).
+    initial : {"estimate", "measured"}, default "estimate"
+        Free-run initial state during the fit: estimated jointly with θ (``L_z`` values per record), or the
+        measured outputs before ``start`` (whose noise the fit would otherwise bend θ to follow: on the
+        lightly damped aeroelastic system that cost 3–4 points of validation VAF, docs/estimation.md).
     free : ndarray of bool, optional
         Coefficients to estimate (default: every process term; noise terms are always held).
     max_iter : int, default SIMULATION_MAX_ITER
-        Iteration limit.
+        Iteration limit (per start).
     step_tol : float, default SIMULATION_STEP_TOL
-        Convergence: the last step below ``step_tol`` standard errors in every coefficient.
+        Convergence: the Gauss–Newton step at the estimate is below ``step_tol`` standard errors in every
+        coefficient.
     start_covariance : ndarray, optional
         Covariance of ``theta0`` (held coefficients keep their part of it).
     columns : ndarray of int, optional
         Design columns of the terms, recorded in the result (default ``0 … k−1``).
+    alternatives : sequence of ndarray, optional
+        Further starts (the criterion is not convex): every start whose free run stays bounded is fitted
+        and the lowest free-run error kept (``start_index`` of the result says which; 0 is ``theta0``).
+        Their held coefficients are taken from ``theta0``.
 
     Returns
     -------
@@ -442,36 +462,71 @@ def simulation_fit(
     Raises
     ------
     SimulationDivergenceError
-        If the free run of the start leaves the bounded band (the message names record and sample).
+        If the free run of every start leaves the bounded band (the message names record and sample of
+        ``theta0``'s).
     RankDeficientError
         If a coefficient has no independent effect on the free run.
     """
-    terms = parse_terms(terms)
-    recs = as_records(records)
-    check_initial(initial)
+    with single_threaded_blas():
+        terms = parse_terms(terms)
+        recs = as_records(records)
+        check_initial(initial)
+        theta = _check_start(theta0, len(terms))
+        if not isinstance(max_iter, int | np.integer) or isinstance(max_iter, bool) or max_iter < 1:
+            raise ParameterError(f"max_iter must be an int >= 1, got {max_iter!r}")
+        lag = max((t.max_lag() for t in terms), default=0)
+        s0 = lag if start is None else int(start)
+        if s0 < lag:
+            raise ParameterError(f"start {s0} is before the model's largest lag {lag}")
+        prob = FreeRunProblem(terms, recs, s0)
+        mask = prob.process.copy() if free is None else (np.asarray(free, dtype=bool) & prob.process)
+        joint = initial == "estimate" and prob.lz > 0
+        n_rows = sum(r.n_samples - s0 for r in recs)
+        n_par = int(mask.sum()) + (prob.lz * len(recs) if joint else 0)
+        if n_rows <= n_par:
+            raise DataError(f"too few samples: {n_rows} simulated rows for {n_par} parameters")
+        starts = [theta]
+        for alt in alternatives:
+            cand = theta.copy()
+            cand[mask] = _check_start(alt, len(terms))[mask]
+            starts.append(cand)
+        best, first_failure = None, None
+        for index, th in enumerate(starts):
+            try:
+                res = _levenberg_marquardt(prob, th, mask, joint, max_iter, step_tol)
+            except SimulationDivergenceError as exc:
+                first_failure = first_failure or exc
+                continue
+            res.start_index = index
+            if best is None or res.cost < best.cost:
+                best = res
+        if best is None:
+            raise first_failure
+        best.columns = np.arange(len(terms)) if columns is None else np.asarray(columns, dtype=int)
+        best.initial = initial
+        best.start_covariance = None if start_covariance is None else np.asarray(start_covariance, dtype=float)
+        return best
+
+
+def _check_start(theta0, k: int) -> np.ndarray:
     theta = np.asarray(theta0, dtype=float).reshape(-1).copy()
-    if theta.shape[0] != len(terms):
-        raise ParameterError(f"{len(terms)} terms but {theta.shape[0]} start coefficients")
+    if theta.shape[0] != k:
+        raise ParameterError(f"{k} terms but {theta.shape[0]} start coefficients")
     if not np.all(np.isfinite(theta)):
         raise ParameterError("the start coefficients of a simulation-error fit must be finite")
-    if not isinstance(max_iter, int | np.integer) or isinstance(max_iter, bool) or max_iter < 1:
-        raise ParameterError(f"max_iter must be an int >= 1, got {max_iter!r}")
-    lag = max((t.max_lag() for t in terms), default=0)
-    s0 = lag if start is None else int(start)
-    if s0 < lag:
-        raise ParameterError(f"start {s0} is before the model's largest lag {lag}")
-    prob = FreeRunProblem(terms, recs, s0)
-    process = prob.process.copy()
-    mask = process if free is None else (np.asarray(free, dtype=bool) & process)
+    return theta
+
+
+def _levenberg_marquardt(
+    prob: FreeRunProblem, theta: np.ndarray, mask: np.ndarray, joint: bool, max_iter: int, step_tol: float
+) -> SimulationResult:
+    """The Levenberg–Marquardt iteration of :func:`simulation_fit` from one start (Nielsen's damping rule)."""
+    recs, s0, terms = prob.records, prob.start, prob.terms
     cols = np.flatnonzero(mask)
     names = [str(terms[c]) for c in cols]
-    joint = initial == "estimate" and prob.lz > 0
     states = [prob.measured_state(i) for i in range(len(recs))]
     n_rows = sum(r.n_samples - s0 for r in recs)
     n_par = cols.size + (prob.lz * len(recs) if joint else 0)
-    if n_rows <= n_par:
-        raise DataError(f"too few samples: {n_rows} simulated rows for {n_par} parameters")
-
     traj = prob.simulate(theta, states)
     where = prob.unbounded_at(traj)
     if where is not None:
@@ -485,19 +540,29 @@ def simulation_fit(
     cost = float(eps @ eps)
     cost_start = cost
     changes: list[float] = []
-    converged = not (cols.size or joint)
+    converged = not n_par
     it = 0
     sens = prob.sensitivities(theta, traj, cols, joint)
     state_names = [f"the initial state of record {i}" for i in range(len(recs)) for _ in range(prob.lz if joint else 0)]
     lam, nu = _LM_START, 2.0
+
+    def apply(step: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+        cand = theta.copy()
+        cand[cols] += step[: cols.size]
+        if not joint:
+            return cand, states
+        x = step[cols.size :].reshape(len(recs), prob.lz)
+        return cand, [st + x[i] for i, st in enumerate(states)]
+
     while not converged and it < max_iter:
         it += 1
-        d, q, r = _scaled_qr(sens)
-        if not np.all(np.isfinite(r)):
+        with np.errstate(all="ignore"):
+            finite = bool(np.all(np.isfinite(sens)))
+        if not finite:
             break  # the linearised free run is unstable here: keep the estimate, not converged
+        d, r, qtr = _scaled_factor(sens, eps)
         if it == 1:
             _check_identifiable(r, names + state_names)
-        qtr = q.T @ eps
         rinv = scipy.linalg.solve_triangular(r, np.eye(r.shape[0]), check_finite=False)
         se = np.sqrt(np.einsum("ij,ij->i", rinv, rinv) * (cost / max(n_rows - n_par, 1))) / d
         gauss_newton = (rinv @ qtr) / d
@@ -509,15 +574,10 @@ def simulation_fit(
         accepted = False
         for _ in range(_MAX_REJECTS):
             step = _lm_step(r, qtr, d, lam)
-            cand = theta.copy()
-            cand[cols] += step[: cols.size]
-            cand_states = states
-            if joint:
-                x = step[cols.size :].reshape(len(recs), prob.lz)
-                cand_states = [s + x[i] for i, s in enumerate(states)]
+            cand, cand_states = apply(step)
             t_new = prob.simulate(cand, cand_states)
             c_new = np.inf
-            if prob.unbounded_at(t_new) is None:
+            if prob.unbounded_at(t_new) is None:  # a step whose free run leaves the band is rejected
                 e_new = prob.errors(t_new)
                 c_new = float(e_new @ e_new)
             predicted = _predicted_decrease(r, qtr, d, step)
@@ -527,15 +587,16 @@ def simulation_fit(
                 lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
                 nu = 2.0
                 break
-            lam *= nu  # Nielsen's update: raise the damping faster after each failure
+            lam *= nu  # raise the damping faster after each failure
             nu *= 2.0
         if not accepted:
             converged = True  # no descent left at any damping: a (local) minimum
             break
         theta, states, traj, eps, cost = cand, cand_states, t_new, e_new, c_new
         sens = prob.sensitivities(theta, traj, cols, joint)
+    stop = "converged" if converged else ("limit" if it >= max_iter else "unstable")
     return SimulationResult(
-        columns=np.arange(len(terms)) if columns is None else np.asarray(columns, dtype=int),
+        columns=np.arange(len(terms)),
         terms=list(terms),
         theta=theta,
         free=mask,
@@ -546,16 +607,22 @@ def simulation_fit(
         changes=changes,
         cost_start=cost_start,
         cost=cost,
-        initial=initial,
-        initial_states=[np.asarray(s, dtype=float) for s in states],
+        initial_states=[np.asarray(x, dtype=float) for x in states],
         n_state=prob.lz * len(recs) if joint else 0,
         start=s0,
-        start_covariance=None if start_covariance is None else np.asarray(start_covariance, dtype=float),
+        stop=stop,
     )
 
 
-def simulation_refit(design: Design, fit, *, initial: str = "measured", max_iter: int = SIMULATION_MAX_ITER):
+def simulation_refit(
+    design: Design, fit, *, initial: str = "estimate", max_iter: int = SIMULATION_MAX_ITER, warn: bool = True
+) -> SimulationResult:
     """The simulation-error re-estimate of a one-step estimate of some of a design's columns.
+
+    Two starts: the one-step estimate, and least squares on the model's process terms (the criterion is
+    not convex; on a short aeroelastic record a prediction-error estimate 25–108 standard errors off in
+    its AR coefficients led the free-run fit to a local minimum 45 % above the one least squares leads
+    to, docs/estimation.md).  The lower free-run error wins.
 
     Parameters
     ----------
@@ -563,10 +630,12 @@ def simulation_refit(design: Design, fit, *, initial: str = "measured", max_iter
         Candidate terms and identification records (the free run starts at its first row).
     fit : ELSResult or PEMResult
         The one-step estimate (its columns, θ and covariance start the fit).
-    initial : {"measured", "estimate"}, default "measured"
+    initial : {"estimate", "measured"}, default "estimate"
         As for :func:`simulation_fit`.
     max_iter : int, default SIMULATION_MAX_ITER
-        Iteration limit.
+        Iteration limit per start.
+    warn : bool, default True
+        Emit a :class:`~narmax.estimation.ConvergenceWarning` when the fit did not converge.
 
     Returns
     -------
@@ -578,10 +647,22 @@ def simulation_refit(design: Design, fit, *, initial: str = "measured", max_iter
         cov = fit.covariance()
     except (np.linalg.LinAlgError, ValueError):  # pragma: no cover - a fit that has a covariance at all
         cov = None
+    alternatives = []
+    proc = np.flatnonzero(~design.noise_mask[cols])
+    if proc.size:
+        with contextlib.suppress(RankDeficientError):
+            ls = lstsq_qr(design.matrix(None, cols[proc]), design.target)
+            alt = np.zeros(cols.size)
+            alt[proc] = ls.theta
+            alternatives.append(alt)
     res = simulation_fit(terms, design.records, fit.theta, start=design.max_lag, initial=initial,
-                         max_iter=max_iter, start_covariance=cov, columns=cols)
+                         max_iter=max_iter, start_covariance=cov, columns=cols, alternatives=alternatives)
     res.start_estimator = fit.estimator
     res.one_step_iterations = int(fit.iterations) + int(fit.pem_iterations)
+    if warn and not res.converged:
+        why = (f"stopped after {res.iterations} iterations (the linearised free run is not finite)"
+               if res.stop == "unstable" else f"did not converge in {max_iter} Levenberg-Marquardt iterations")
+        warnings.warn(f"simulation-error estimation {why}", ConvergenceWarning, stacklevel=2)
     return res
 
 
@@ -624,12 +705,21 @@ def estimate_initial_state(
     fitted : int
         Samples the state was fitted to (0 without output lags).
     """
-    prob = FreeRunProblem(terms, [record], start)
+    with single_threaded_blas():
+        return _estimate_initial_state(terms, theta, record, start, window, max_iter)
+
+
+def _estimate_initial_state(terms, theta, record, start, window, max_iter) -> tuple[np.ndarray, int]:
+    if record.n_samples <= start:
+        raise DataError(f"record of {record.n_samples} samples is not longer than the first simulated sample {start}")
+    w = record.n_samples - start if window is None else min(int(window), record.n_samples - start)
+    if w < 1:
+        raise ParameterError(f"the initial-state window must be at least 1 sample; got {window!r}")
+    prob = FreeRunProblem(terms, [record.slice(0, start + w)], start)  # only the fitted samples are simulated
     theta = np.asarray(theta, dtype=float)
     state = prob.measured_state(0)
     if prob.lz == 0:
         return state, 0
-    w = record.n_samples - start if window is None else min(int(window), record.n_samples - start)
     z = record.z[start : start + w]
 
     def energy(x: np.ndarray) -> tuple[float, list[np.ndarray]]:
