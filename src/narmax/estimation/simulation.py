@@ -3,8 +3,8 @@
 One-step estimators (least squares, ELS, prediction error) fit the model that predicts the next
 output from *measured* past outputs.  A model used in free run — own past outputs, e = 0 — is judged
 by the simulation error instead, and on real data the two can disagree by a factor of two in RMS
-(Cascaded Tanks: the same 18 terms give 0.55 V by their one-step estimate and 0.3 V re-estimated
-here).  :func:`simulation_fit` minimises
+(Cascaded Tanks: the same 18 terms simulate the test record at 0.68 V RMSE by their one-step estimate
+and at 0.38 V re-estimated here, ``docs/estimation.md``).  :func:`simulation_fit` minimises
 
     V(θ) = Σ_records Σ_{n ≥ start} (z(n) − ŷ(n; θ))²,   ŷ the free run (noise terms drop out),
 
