@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from narmax import NarmaxModel, NarmaxRegressor, ParameterError, Record, fit_result_dict
+from narmax import DataError, NarmaxModel, NarmaxRegressor, ParameterError, Record, fit_result_dict
 from narmax.cli import main
 from narmax.metrics import BAND_FACTOR, free_run_band
 
@@ -183,3 +183,14 @@ def test_cli_fit_warns_about_an_unbounded_free_run(tmp_path, capsys):
     assert res["stability"]["bounded"] is False and res["stability"]["sample"] > 1
     assert "warning: the model's free run on the identification input is unbounded" in captured.err
     assert any("unbounded" in w for w in res["warnings"])
+
+
+def test_records_too_short_to_score_are_one_line_errors():
+    model = NarmaxModel(LIGHT, LIGHT_THETA)
+    rec = _light_record(100, 9)
+    with pytest.raises(DataError, match="too short to score"):
+        model.fit_metrics(rec.slice(0, 3))
+    with pytest.raises(DataError, match="not longer than the model's lag 2"):
+        model.simulate(rec.slice(0, 2), initial="estimate")
+    with pytest.raises(DataError, match="before the model's largest lag"):
+        model.simulate(rec, start=1)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -16,7 +18,7 @@ from narmax import (
     select_structure,
 )
 from narmax.errors import SimulationDivergenceError
-from narmax.estimation import SimulationResult, estimate_initial_state, simulation_fit
+from narmax.estimation import ConvergenceWarning, SimulationResult, estimate_initial_state, simulation_fit
 from narmax.estimation.simulation import FreeRunProblem
 from narmax.recursion import free_run_record
 
@@ -178,7 +180,10 @@ def test_selection_with_the_simulation_estimator_returns_a_simulation_fit():
     assert sel.info.estimator == "simulation" and sel.info.details["one_step_estimator"] in ("ls", "els", "pem")
     assert list(sel.fit.columns) == list(sel.selected)
     est = NarmaxRegressor(candidates="poly:nu=2,nz=2,ne=0,degree=2,umin=1", method="frols",
-                          method_options={"estimator": "simulation"}).fit(rec.u[:, 0], rec.z)
+                          method_options={"estimator": "simulation"})
+    with warnings.catch_warnings():  # FROLS keeps collinear spurious terms here: 100 iterations may not converge
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        est.fit(rec.u[:, 0], rec.z)
     assert est.model_.estimator == "simulation"
     assert est.score(rec.u[:, 0], rec.z) > 0.5
 

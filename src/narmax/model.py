@@ -313,8 +313,12 @@ class NarmaxModel:
         """
         check_initial(initial)
         users = self._records(data)
-        records = self._centred(users)
         s = self.max_lag
+        for r in users:
+            if r.n_samples - s < 2:
+                raise DataError(f"record of {r.n_samples} samples leaves {r.n_samples - s} after the model's warm-up "
+                                f"of {s}: too short to score")
+        records = self._centred(users)
         outs = [one_step_record(self.terms, self.coefficients, r, s) for r in records]
         sims, fitted = self._free_runs(records, s, initial, window)
         return Prediction(
