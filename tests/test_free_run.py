@@ -194,3 +194,11 @@ def test_records_too_short_to_score_are_one_line_errors():
         model.simulate(rec.slice(0, 2), initial="estimate")
     with pytest.raises(DataError, match="before the model's largest lag"):
         model.simulate(rec, start=1)
+
+
+def test_the_estimator_records_the_stability_of_its_model():
+    rec = _light_record(500, 10)
+    est = NarmaxRegressor(candidates="terms:" + ";".join(LIGHT), method="none").fit([rec])
+    assert est.stability_.bounded and est.model_.info["stability"]["bounded"] is True
+    again = NarmaxModel.from_json(est.model_.to_json())
+    assert again.info["stability"] == est.stability_.to_dict()

@@ -105,6 +105,9 @@ class NarmaxRegressor:
     selection_ : SelectionResult
         Details of the structure detection (history, intervals, ELS iterations).
     candidates_ : CandidateSet
+    stability_ : Stability
+        Whether the model's free run on the identification input stays bounded
+        (:meth:`NarmaxModel.stability`; also in ``model_.info["stability"]``).
     n_samples_ : int
     elapsed_s_ : float
 
@@ -252,6 +255,8 @@ class NarmaxRegressor:
         self.model_ = self._build_model(design, sel, user_records)
         self.model_.input_offsets = np.asarray(u0, dtype=float)
         self.model_.output_offset = float(z0)
+        self.stability_ = self.model_.stability(user_records)
+        self.model_.info["stability"] = self.stability_.to_dict()
         self.elapsed_s_ = time.perf_counter() - t0
         return self
 

@@ -62,7 +62,7 @@ def fit(path: str, data: DataOptions, spec: str, method: str, alpha: float, n_bo
         est.fit([record])
     messages = [str(w.message) for w in caught]
     result = fit_result_dict(est, [record], val, elapsed_s=time.perf_counter() - t0)
-    stability = est.model_.stability([record])
+    stability = est.stability_
     if not stability.bounded:
         messages.append(stability.message())
     echo_warnings(messages)
