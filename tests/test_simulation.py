@@ -12,6 +12,7 @@ from narmax import (
     Design,
     NarmaxRegressor,
     ParameterError,
+    RankDeficientError,
     Record,
     Term,
     extended_least_squares,
@@ -199,3 +200,14 @@ def test_alternative_starts_keep_the_lowest_free_run_error():
     assert both.cost == min(a.cost for a in alone)
     with pytest.raises(SimulationDivergenceError):
         simulation_fit(names, [rec], diverging, alternatives=[diverging * 1.01])
+
+
+def test_coefficients_the_free_run_cannot_tell_apart_are_a_one_line_error():
+    rng = np.random.default_rng(10)
+    n = 300
+    z = np.zeros(n)
+    for k in range(1, n):
+        z[k] = 0.5 * z[k - 1] + 1.0
+    rec = Record(np.ones(n), z + 0.01 * rng.normal(size=n))  # a constant input: u(n-1) is the constant
+    with pytest.raises(RankDeficientError, match="the free run does not identify"):
+        simulation_fit(["1", "u(n-1)", "z(n-1)"], [rec], np.array([0.5, 0.5, 0.5]))

@@ -6,9 +6,10 @@ by the simulation error instead, and on real data the two can disagree by a fact
 (Cascaded Tanks: the same 18 terms simulate the test record at 0.68 V RMSE by their one-step estimate
 and at 0.38 V re-estimated here, ``docs/estimation.md``).  :func:`simulation_fit` minimises
 
-    V(θ) = Σ_records Σ_{n ≥ start} (z(n) − ŷ(n; θ))²,   ŷ the free run (noise terms drop out),
+    V(θ, x₀) = Σ_records Σ_{n ≥ start} (z(n) − ŷ(n; θ, x₀))²,   ŷ the free run (e = 0),
 
-over the coefficients of the process terms by Levenberg–Marquardt, starting from a one-step estimate.
+over the coefficients of the process terms (and every record's initial state x₀) by
+Levenberg–Marquardt, starting from a one-step estimate.
 The Jacobian is the free run's sensitivity, the analytic recursion
 
     S(n) = Ψ(n; ŷ) + Σ_l A_l(n) S(n − l),   A_l(n) = Σ_j θ_j ∂ψ_j(n)/∂ŷ(n − l),
@@ -70,20 +71,20 @@ SIMULATION_MAX_ITER = 100
 """Levenberg–Marquardt iterations of :func:`simulation_fit`."""
 
 SIMULATION_STEP_TOL = 0.05
-"""Convergence of :func:`simulation_fit`: the last step moved every coefficient by less than this many
-standard errors (the test of the prediction-error fit, :data:`narmax.estimation.pem.PEM_STEP_TOL`)."""
+"""Convergence of :func:`simulation_fit`: the Gauss–Newton step at the estimate is below this many standard
+errors in every coefficient (the test of the prediction-error fit, :data:`narmax.estimation.pem.PEM_STEP_TOL`)."""
 
 INITIAL_WINDOW = 1000
 """Samples of each record (from ``start``) whose free-run error the initial state is fitted to by
 :func:`estimate_initial_state`; the whole record when shorter (see ``docs/estimation.md`` for the
 measurement behind it)."""
 
-_RANK_RTOL = 1e-7
-"""Smallest diagonal of the triangular factor of the column-normalised sensitivity matrix before a
-coefficient counts as not identifiable from the free run (√eps-level, as the prediction-error fit)."""
 
-_MAX_REJECTS = 30
-"""Damping increases per Levenberg–Marquardt iteration before the fit stops (no descent left)."""
+_EPS = np.finfo(float).eps
+
+_MAX_REJECTS = 12
+"""Damping increases per Levenberg–Marquardt iteration before the fit stops (no descent left): with the
+doubling factor of Nielsen's rule the damping has then grown by 2⁷⁸, far past any useful step."""
 
 _LM_START = 1e-3
 """Initial Levenberg–Marquardt damping, relative to the unit diagonal of the column-normalised SᵀS."""
@@ -399,9 +400,10 @@ def _predicted_decrease(r: np.ndarray, qtr: np.ndarray, d: np.ndarray, step: np.
     return float(2.0 * qtr @ h - h @ h)
 
 
-def _check_identifiable(r: np.ndarray, names: Sequence[str]) -> None:
+def _check_identifiable(r: np.ndarray, names: Sequence[str], n: int) -> None:
+    """Raise unless the column-normalised sensitivity has full numerical rank (the rule of ``lstsq_qr``)."""
     diag = np.abs(np.diag(r))
-    if diag.size and (not np.all(np.isfinite(diag)) or np.min(diag) < _RANK_RTOL):
+    if diag.size and (not np.all(np.isfinite(diag)) or np.min(diag) <= max(n, diag.size) * _EPS * np.max(diag)):
         j = int(np.argmin(np.where(np.isfinite(diag), diag, -1.0)))
         raise RankDeficientError(
             f"the free run does not identify {names[j]!r}: its sensitivity is (nearly) a combination of the "
@@ -562,7 +564,7 @@ def _levenberg_marquardt(
             break  # the linearised free run is unstable here: keep the estimate, not converged
         d, r, qtr = _scaled_factor(sens, eps)
         if it == 1:
-            _check_identifiable(r, names + state_names)
+            _check_identifiable(r, names + state_names, n_rows)
         rinv = scipy.linalg.solve_triangular(r, np.eye(r.shape[0]), check_finite=False)
         se = np.sqrt(np.einsum("ij,ij->i", rinv, rinv) * (cost / max(n_rows - n_par, 1))) / d
         gauss_newton = (rinv @ qtr) / d
@@ -587,7 +589,7 @@ def _levenberg_marquardt(
                 lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
                 nu = 2.0
                 break
-            lam *= nu  # raise the damping faster after each failure
+            lam = min(lam * nu, 1e30)  # raise the damping faster after each failure (Nielsen)
             nu *= 2.0
         if not accepted:
             converged = True  # no descent left at any damping: a (local) minimum
