@@ -139,7 +139,6 @@ class Recursion:
         n = record.n_samples
         self.known = record_signals(record) if feedback == "e" else record_signals(record, np.zeros(n))
         cache: dict = {}
-        rows = n - self.start
         self.fixed_idx: list[int] = []
         self.fb_idx: list[int] = []
         fixed_cols, static_cols, fb_atoms = [], [], []
@@ -152,8 +151,8 @@ class Recursion:
             self.fb_idx.append(j)
             static_cols.append(_term_column(static, self.known, self.start, n, cache))
             fb_atoms.append([(a, p) for a, p in term.factors if feedback in a.signals])
-        self.fixed = np.column_stack(fixed_cols) if fixed_cols else np.zeros((rows, 0))
-        self.static = np.column_stack(static_cols) if static_cols else np.zeros((rows, 0))
+        self.fixed = fixed_cols  # contiguous columns: x accumulates them term by term
+        self.static = static_cols  # the static multiplier of every fed-back term
         self.fb_atoms = fb_atoms
         self.encoded = _compile_feedback(fb_atoms)
         self.target = np.asarray(record.z, dtype=float)
@@ -193,15 +192,16 @@ class Recursion:
             mode = 1
         x = np.zeros(n - self.start)
         for k, j in enumerate(self.fixed_idx):  # term by term, in term order (summation order fixed)
-            x += theta[j] * self.fixed[:, k]
-        mult = self.static * theta[self.fb_idx] if self.fb_idx else np.zeros((n - self.start, 0))
+            x += theta[j] * self.fixed[k]
+        mult = np.empty((n - self.start, len(self.fb_idx)))
+        for k, j in enumerate(self.fb_idx):
+            mult[:, k] = theta[j] * self.static[k]
         with np.errstate(over="ignore", invalid="ignore"):
             if self.encoded is None:
                 signals = {**self.known, self.feedback: buf}
                 pred = _python_recurse(x, mult, self.fb_atoms, buf, self.target, self.start, mode, signals)
             else:
-                pred = _recurse(np.ascontiguousarray(x), np.ascontiguousarray(mult), *self.encoded, buf,
-                                self.target, self.start, mode)
+                pred = _recurse(x, mult, *self.encoded, buf, self.target, self.start, mode)
         pred[: self.start] = np.nan
         return pred, buf
 
