@@ -453,7 +453,7 @@ def test_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
         (["--runs", "0"], "--runs must be at least 1"),
         (["--methods", "nonsense"], "unknown structure-detection method"),
         (["--seed", "4"], "different configuration"),  # same store, other seed
-        (["--plot", str(tmp_path / "f.xyz")], "unknown figure format"),
+        (["--plot", str(tmp_path / "f.xyz")], "unsupported file type"),
         (["--json", str(tmp_path / "missing" / "s.json")], "does not exist"),
         (["--method-option", "ttest"], "METHOD:KEY=VALUE"),
         (["--method-option", "frols:x=1"], "does not run method"),

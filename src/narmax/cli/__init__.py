@@ -1,8 +1,10 @@
 """The ``narmax`` command line (contract §3).
 
 Every command exits 0 on success and, on bad input, prints one line ``error: …`` to stderr and
-exits 2 — never a traceback.  Output files are written atomically, so a failed command leaves none
-behind.  :func:`main` is the one place that turns errors into those messages and exit codes.
+exits 2 — never a traceback.  Every command declares its output files to one
+:class:`narmax.cli.output.Outputs`, which checks them all before the work starts and writes them as a set
+(all replaced, or none); see that module for how a command uses it.  :func:`main` is the one place that
+turns errors into those messages and exit codes.
 
 Each command lives in its own module (``narmax.cli.fit`` for ``narmax fit``, …) and is imported
 only when it is invoked; ``narmax --help`` lists the commands from the table below without

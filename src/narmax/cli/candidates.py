@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from .output import write_json
+from .output import Outputs
 
 __all__ = ["candidates"]
 
@@ -18,8 +18,12 @@ def candidates(spec: str, n_inputs: int, json_path: str | None) -> None:
     """List the candidate set of SPEC (poly:…, additive:…, terms:…)."""
     from ..candidates import parse_spec
 
+    outputs = Outputs()
+    outputs.file("--json", json_path)
+    outputs.check()
     cset = parse_spec(spec, n_inputs)
     for t in cset.texts:
         click.echo(t)
     click.echo(f"# {len(cset)} terms", err=True)
-    write_json(json_path, {"spec": cset.spec, "terms": cset.texts, "count": len(cset)})
+    with outputs:
+        outputs.json("--json", {"spec": cset.spec, "terms": cset.texts, "count": len(cset)})

@@ -5,12 +5,10 @@ The work is done by :func:`narmax.studies.demo.run_demo`; this module prints its
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import click
 
 from .methods import METHODS_HELP, list_methods_option
-from .output import echo_warnings, write_json
+from .output import Outputs, echo_warnings
 
 __all__ = ["demo"]
 
@@ -28,11 +26,26 @@ __all__ = ["demo"]
 def demo(out_dir: str, n: int, snr_db: float, seed: int, method: str, n_bootstrap: int, json_path: str | None) -> None:
     """The main job: simulate the aeroelastic system, detect its structure, compare with the truth."""
     from ..io import to_jsonable
-    from ..studies.demo import PAPER_CANDIDATES, run_demo
+    from ..studies.demo import FIGURES, PAPER_CANDIDATES, run_demo
 
+    outputs = Outputs()
+    outputs.folder("--out", out_dir, ("demo.json", *FIGURES))
+    outputs.file("--json", json_path)
+    outputs.check()
     click.echo(f"Simulating the aeroelastic pitch-plunge system: N = {n}, SNR = {snr_db:g} dB, seed {seed} ...")
-    res = run_demo(out_dir, n=n, snr_db=snr_db, seed=seed, method=method, n_bootstrap=n_bootstrap)
-    click.echo(f"Structure detection: {method}, 27 candidate terms ({PAPER_CANDIDATES})\n")
+    with outputs:
+        figures = {name: outputs.stage("--out", name) for name in FIGURES}
+        res = run_demo(out_dir, n=n, snr_db=snr_db, seed=seed, method=method, n_bootstrap=n_bootstrap,
+                       figure_paths=figures)
+        _report(res, method, PAPER_CANDIDATES)
+        payload = to_jsonable(res)
+        outputs.json("--out", payload, "demo.json")
+        outputs.json("--json", payload)
+    click.echo(f"Figures and demo.json in {out_dir}/ ({res['elapsed_s']:.1f} s)")
+
+
+def _report(res: dict, method: str, candidates: str) -> None:
+    click.echo(f"Structure detection: {method}, 27 candidate terms ({candidates})\n")
     click.echo(f"True model ({len(res['true_terms'])} terms):\n  {res['true_equation']}\n")
     click.echo(f"Detected model ({len(res['detected_terms'])} terms):\n  {res['equation']}\n")
     click.echo(f"Verdict: {res['verdict'].upper()}")
@@ -45,7 +58,3 @@ def demo(out_dir: str, n: int, snr_db: float, seed: int, method: str, n_bootstra
         click.echo(f"Percent fit, {label}: free-run VAF {f['free_run_vaf']:.1f} %, one-step VAF "
                    f"{f['one_step_vaf']:.1f} %, free-run NRMSE fit {f['free_run_nrmse_fit']:.1f} %")
     echo_warnings(res["warnings"])
-    payload = to_jsonable(res)
-    write_json(Path(out_dir) / "demo.json", payload)
-    write_json(json_path, payload)
-    click.echo(f"Figures and demo.json in {out_dir}/ ({res['elapsed_s']:.1f} s)")

@@ -9,7 +9,7 @@ import click
 
 from .data_options import DataOptions, data_options
 from .methods import METHODS_HELP, list_methods_option
-from .output import echo_warnings, write_json
+from .output import Outputs, echo_warnings
 
 __all__ = ["fit"]
 
@@ -39,6 +39,11 @@ def fit(path: str, data: DataOptions, spec: str, method: str, alpha: float, n_bo
     from ..estimator import NarmaxRegressor, fit_result_dict
 
     t0 = time.perf_counter()
+    outputs = Outputs(inputs={"DATA": path, "--validation": data.validation})
+    outputs.file("--json", json_path)
+    outputs.file("--model-out", model_out)
+    data.check()
+    outputs.check()
     record, val_rec, _ = data.load(path)
     val = None if val_rec is None else [val_rec]
     est = NarmaxRegressor(candidates=spec, method=method, alpha=alpha, n_bootstrap=n_bootstrap, seed=seed,
@@ -55,6 +60,6 @@ def fit(path: str, data: DataOptions, spec: str, method: str, alpha: float, n_bo
     click.echo(f"identification: {fit_line}")
     if val is not None:
         click.echo("validation:     " + ", ".join(f"{k} {v:.2f} %" for k, v in result["validation_fit"].items()))
-    write_json(json_path, result)
-    if model_out:
-        est.model_.save(model_out)
+    with outputs:
+        outputs.json("--json", result)
+        outputs.text("--model-out", est.model_.to_json(indent=2))

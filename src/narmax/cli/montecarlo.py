@@ -7,14 +7,10 @@ the 27-term additive tanh candidate set.  The study is :mod:`narmax.studies.mont
 
 from __future__ import annotations
 
-import os
-from pathlib import Path
-
 import click
 
-from ..errors import NarmaxError
 from .methods import METHODS_HELP, list_methods_option
-from .output import write_json
+from .output import Outputs, figure_suffixes
 from .parsing import parse_int_grid, parse_list, parse_method_options, parse_snr_grid
 
 __all__ = ["montecarlo"]
@@ -22,31 +18,6 @@ __all__ = ["montecarlo"]
 #: The default of --methods, :data:`narmax.studies.montecarlo.DEFAULT_METHODS` (written out so that
 #: ``narmax montecarlo --help`` does not import the study; a test keeps the two equal).
 DEFAULT_METHODS_TEXT = "bootstrap,ttest,stepwise"
-
-
-def _check_output(path: str | None, option: str) -> None:
-    """Fail before the study runs if an output file could not be written."""
-    if not path:
-        return
-    p = Path(path)
-    directory = p.parent if str(p.parent) else Path(".")
-    if p.is_dir():
-        raise click.ClickException(f"{option} {path!r} is a directory")
-    if not directory.is_dir():
-        raise click.ClickException(f"{option} {path!r}: directory {str(directory)!r} does not exist")
-    if not os.access(directory, os.W_OK):
-        raise click.ClickException(f"{option} {path!r}: directory {str(directory)!r} is not writable")
-
-
-def _check_figure_format(path: str) -> None:
-    from matplotlib.backend_bases import FigureCanvasBase
-
-    suffix = Path(path).suffix.lower().lstrip(".")
-    formats = FigureCanvasBase.get_supported_filetypes()
-    if suffix not in formats:
-        raise click.ClickException(
-            f"--plot {path!r}: unknown figure format {suffix!r} (use one of {', '.join(sorted(formats))})"
-        )
 
 
 @click.command(name="montecarlo", context_settings={"help_option_names": ["-h", "--help"]})
@@ -98,7 +69,6 @@ def montecarlo(system, snr_text, n_text, runs, methods_text, method_option, leve
     --out, each finished realization is stored at once; rerunning the same command resumes, and a store of
     another configuration is refused.
     """
-    from ..io import atomic_write_text
     from ..studies.montecarlo import (
         MonteCarloConfig,
         format_table,
@@ -108,11 +78,13 @@ def montecarlo(system, snr_text, n_text, runs, methods_text, method_option, leve
         run_montecarlo,
     )
 
-    for path, option in ((json_path, "--json"), (csv_path, "--csv"), (terms_csv_path, "--terms-csv"),
-                         (plot_path, "--plot")):
-        _check_output(path, option)
-    if plot_path:
-        _check_figure_format(plot_path)
+    outputs = Outputs()
+    outputs.store("--out", store_path)
+    outputs.file("--json", json_path)
+    outputs.file("--csv", csv_path)
+    outputs.file("--terms-csv", terms_csv_path)
+    outputs.file("--plot", plot_path, suffixes=figure_suffixes() if plot_path else None)
+    outputs.check()
     snr = parse_snr_grid(snr_text) if snr_text is not None else None
     ns = parse_int_grid(n_text) if n_text is not None else None
     methods = parse_list(DEFAULT_METHODS_TEXT if methods_text is None else methods_text, "--methods")
@@ -139,15 +111,9 @@ def montecarlo(system, snr_text, n_text, runs, methods_text, method_option, leve
         f"peak worker memory {t['max_peak_rss_mb']:.0f} MB" + (f"; store {store_path}" if store_path else ""),
         err=True,
     )
-    try:
-        write_json(json_path, summary)
-        if csv_path:
-            atomic_write_text(csv_path, rates_csv(summary))
-        if terms_csv_path:
-            atomic_write_text(terms_csv_path, frequencies_csv(summary))
+    with outputs:
+        outputs.json("--json", summary)
+        outputs.text("--csv", rates_csv(summary))
+        outputs.text("--terms-csv", frequencies_csv(summary))
         if plot_path:
-            plot_rates(summary, plot_path)
-    except NarmaxError:
-        raise
-    except (OSError, ValueError) as exc:  # e.g. an unknown figure format
-        raise click.ClickException(f"cannot write the outputs: {exc}") from None
+            plot_rates(summary, outputs.stage("--plot"))

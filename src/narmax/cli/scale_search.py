@@ -7,14 +7,13 @@ from __future__ import annotations
 
 import math
 import time
-from pathlib import Path
 from typing import Any
 
 import click
 
 from .data_options import DataOptions, data_options
 from .methods import METHODS_HELP, list_methods_option
-from .output import echo_warnings, write_json
+from .output import Outputs, echo_warnings
 from .parsing import parse_scale_grid
 
 __all__ = ["scale_search"]
@@ -38,33 +37,35 @@ def _fit_line(fit: dict[str, Any]) -> str:
     )
 
 
+#: The figures of --plots; the last only for a grid of more than one model.
+PLOT_NAMES = ("records.png", "validation.png", "residuals.png", "residuals_validation.png", "scale_search.png")
+
+
 def _write_plots(
-    directory: Path, result: Any, ident: Any, valid: Any, offset: int, select: str, slice_len: float | None
-) -> list[Path]:
+    outputs: Outputs, result: Any, ident: Any, valid: Any, offset: int, select: str, slice_len: float | None
+) -> None:
     from .. import plots
 
-    directory.mkdir(parents=True, exist_ok=True)
+    def path(name: str) -> Any:
+        return outputs.stage("--plots", name)
+
     model = result.best_model()
-    written: list[Path] = []
-    written.append(plots.plot_records(ident, directory / "records.png",
-                                      title="identification record (cf. Fig. 4)"))
+    plots.plot_records(ident, path("records.png"), title="identification record (cf. Fig. 4)")
     t, label = plots.record_time(valid, start=offset)
     pred = model.evaluate(valid)
     zhat = pred.free_run if select == "free_run" else pred.one_step
     vaf = result.best["validation_fit"][f"{select}_vaf"]
     length = slice_len if slice_len is not None else (10.0 if valid.fs else float(DEFAULT_SLICE_SAMPLES))
     length = min(length, float(t[-1] - t[0]))
-    written.append(plots.plot_validation(t, valid.z, zhat, directory / "validation.png", seconds=length, kind=select,
-                                         vaf=vaf, xlabel=label, ylabel=valid.output_column,
-                                         title="cross-validation record (cf. Fig. 5)"))
-    written.append(plots.plot_residual_tests(model.residual_tests(ident), directory / "residuals.png",
-                                             title="residual validity tests, identification record (95 % bands)"))
-    written.append(plots.plot_residual_tests(model.residual_tests(valid), directory / "residuals_validation.png",
-                                             title="residual validity tests, validation record (95 % bands)"))
+    plots.plot_validation(t, valid.z, zhat, path("validation.png"), seconds=length, kind=select, vaf=vaf,
+                          xlabel=label, ylabel=valid.output_column, title="cross-validation record (cf. Fig. 5)")
+    plots.plot_residual_tests(model.residual_tests(ident), path("residuals.png"),
+                              title="residual validity tests, identification record (95 % bands)")
+    plots.plot_residual_tests(model.residual_tests(valid), path("residuals_validation.png"),
+                              title="residual validity tests, validation record (95 % bands)")
     if len(result.grid) > 1:
-        written.append(plots.plot_scale_search(result.frame(), directory / "scale_search.png", select=select,
-                                               best=result.best_scales, collapsed=result.collapsed))
-    return written
+        plots.plot_scale_search(result.frame(), path("scale_search.png"), select=select, best=result.best_scales,
+                                collapsed=result.collapsed)
 
 
 @click.command("scale-search", context_settings={"help_option_names": ["-h", "--help"]})
@@ -156,9 +157,15 @@ def scale_search(
         raise click.ClickException(f"--slice must be a positive number, got {slice_len:g}")
     own = {"su": su, "sz": sz, "se": se}
     axes = {k: parse_scale_grid(v or scales, f"--{k}" if v else "--scales") for k, v in own.items()}
+    n_models = len(axes["su"]) * (len(axes["sz"]) if nz else 1) * (len(axes["se"]) if ne else 1)
+    outputs = Outputs(inputs={"ID": ident, "--validation": data.validation})
+    outputs.store("--out", store)
+    outputs.file("--json", json_path)
+    outputs.file("--model-out", model_out)
+    outputs.folder("--plots", plots_dir, PLOT_NAMES if n_models > 1 else PLOT_NAMES[:-1])
+    outputs.check()
     record, val, offset = data.load(ident, fs=fs)
 
-    n_models = len(axes["su"]) * (len(axes["sz"]) if nz else 1) * (len(axes["se"]) if ne else 1)
     n_cand = 1 + 2 * (record.n_inputs * (nu - umin + 1) + nz + ne) if umin <= nu else 0
     click.echo(f"scale search: {n_models} models of {n_cand} candidates, method {method}, "
                f"identification {record.n_samples} samples, validation {val.n_samples} samples", err=True)
@@ -192,9 +199,11 @@ def scale_search(
     params = click.get_current_context().params
     payload["search"]["options"] = {k: v for k, v in params.items() if v is not None}
     payload["search"]["total_elapsed_s"] = time.perf_counter() - t0
-    write_json(json_path, payload)
-    if model_out:
-        model.save(model_out)
+    with outputs:
+        outputs.json("--json", payload)
+        outputs.text("--model-out", model.to_json(indent=2))
+        if plots_dir:
+            _write_plots(outputs, result, record, val, offset, select, slice_len)
     if plots_dir:
-        for p in _write_plots(Path(plots_dir), result, record, val, offset, select, slice_len):
-            click.echo(f"wrote {p}", err=True)
+        for name in PLOT_NAMES if len(result.grid) > 1 else PLOT_NAMES[:-1]:
+            click.echo(f"wrote {outputs.destination('--plots', name)}", err=True)

@@ -3,22 +3,30 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 from typing import Any
 
 import click
 
-from .output import write_json
+from .output import Outputs
 
 __all__ = ["simulate"]
 
 
-def _write_record_csv(path: str | Path, columns: dict[str, Any]) -> None:
+#: Suffixes the data file can have (:func:`narmax.io.write_table`).
+DATA_SUFFIXES = (".csv", ".txt", ".tsv", ".parquet", ".pq")
+
+#: Options that --scenario flight-test does not use (its records are fixed: 5,200 samples at 200 Hz).
+_NOT_FLIGHT_TEST = ("n", "fs", "static_map", "discretisation", "feedthrough", "input_kind", "allow_unstable")
+
+
+def _write_record(outputs: Outputs, option: str, columns: dict[str, Any]) -> None:
     import pandas as pd
 
     from ..io import write_table
 
-    write_table(pd.DataFrame(columns), path)
+    path = outputs.stage(option)
+    if path is not None:
+        write_table(pd.DataFrame(columns), path)
 
 
 @click.group("simulate")
@@ -54,17 +62,32 @@ def aeroelastic(n: int, snr_db: float, seed: int, fs: float, static_map: str, di
 
     if not math.isfinite(snr_db):
         raise click.ClickException(f"--snr-db must be finite, got {snr_db}")
+    ctx = click.get_current_context()
     if scenario == "flight-test":
         if not validation_out:
             raise click.ClickException("--scenario flight-test needs --validation-out for the second record")
+        for name in _NOT_FLIGHT_TEST:
+            if ctx.get_parameter_source(name) is not click.core.ParameterSource.DEFAULT:
+                option = next(p.opts[0] for p in ctx.command.params if p.name == name)
+                raise click.ClickException(f"{option} does not apply to --scenario flight-test (its records are "
+                                           "fixed: 5,200 samples at 200 Hz)")
+    elif validation_out:
+        raise click.ClickException("--validation-out needs --scenario flight-test (only that scenario has a "
+                                   "second record)")
+    outputs = Outputs()
+    outputs.file("--out", out, suffixes=DATA_SUFFIXES)
+    outputs.file("--validation-out", validation_out, suffixes=DATA_SUFFIXES)
+    outputs.file("--json", json_path)
+    outputs.check()
+    if scenario == "flight-test":
         sc = flight_test_scenario(seed, snr_db=snr_db)
         ident, val = sc.identification_data, sc.validation_data
-        _write_record_csv(out, {"u": ident.u, "z": ident.z, "y": ident.y})
-        _write_record_csv(validation_out, {"u": val.u, "z": val.z, "y": val.y})
         payload = sc.system.to_json_dict(snr_db=snr_db, seed=seed)
         payload["scenario"] = to_jsonable(sc.info)
-        if json_path:
-            write_json(json_path, to_jsonable(payload))
+        with outputs:
+            _write_record(outputs, "--out", {"u": ident.u, "z": ident.z, "y": ident.y})
+            _write_record(outputs, "--validation-out", {"u": val.u, "z": val.z, "y": val.y})
+            outputs.json("--json", to_jsonable(payload))
         click.echo(f"wrote {out} and {validation_out} ({ident.n} samples each at {sc.system.fs:g} Hz)")
         return
     system = AeroelasticSystem(fs=fs, static_map=static_map, discretisation=discretisation, feedthrough=feedthrough,
@@ -72,9 +95,9 @@ def aeroelastic(n: int, snr_db: float, seed: int, fs: float, static_map: str, di
     if n <= system.min_samples:
         raise click.ClickException(f"--n {n} is too small for the model's lags (need more than {system.min_samples})")
     sim = system.simulate(n, snr_db, seed, input=input_kind)
-    _write_record_csv(out, {"u": sim.u, "z": sim.z, "y": sim.y})
-    if json_path:
-        write_json(json_path, to_jsonable(system.to_json_dict(snr_db=snr_db, seed=seed)))
+    with outputs:
+        _write_record(outputs, "--out", {"u": sim.u, "z": sim.z, "y": sim.y})
+        outputs.json("--json", to_jsonable(system.to_json_dict(snr_db=snr_db, seed=seed)))
     truth = system.narmax_truth()
     click.echo(f"wrote {out}: {n} samples at {system.fs:g} Hz, SNR {snr_db:g} dB; true model has "
                f"{len(truth.terms)} terms")

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import time
 import warnings
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -19,11 +20,16 @@ from ..systems.aeroelastic import NarmaxTruth, paper_preset
 from ..systems.benchmarks import PAPER_CANDIDATES
 from .classify import classify_structure
 
-__all__ = ["PAPER_CANDIDATES", "run_demo", "truth_equation"]
+__all__ = ["FIGURES", "PAPER_CANDIDATES", "run_demo", "truth_equation"]
+
+
+#: The figures of the demo, written to its output folder.
+FIGURES = ("fig2_io_slice.png", "validation_free_run.png")
 
 
 def run_demo(out_dir: str | Path, *, n: int = 20000, snr_db: float = 10.0, seed: int = 0,
-             method: str = "bootstrap", n_bootstrap: int = 100, plots: bool = True) -> dict[str, Any]:
+             method: str = "bootstrap", n_bootstrap: int = 100, plots: bool = True,
+             figure_paths: Mapping[str, str | Path] | None = None) -> dict[str, Any]:
     """Simulate, detect the structure from the paper's 27-term set, validate on fresh data, write figures.
 
     Parameters
@@ -41,7 +47,10 @@ def run_demo(out_dir: str | Path, *, n: int = 20000, snr_db: float = 10.0, seed:
     n_bootstrap : int, default 100
         Bootstrap replicates B.
     plots : bool, default True
-        Write ``fig2_io_slice.png`` and ``validation_free_run.png`` to ``out_dir``.
+        Write ``fig2_io_slice.png`` and ``validation_free_run.png`` (:data:`FIGURES`) to ``out_dir``.
+    figure_paths : mapping, optional
+        Where to write each figure of :data:`FIGURES` instead (e.g. temporary files the command moves into
+        ``out_dir`` afterwards); ``result["figures"]`` still names the files in ``out_dir``.
 
     Returns
     -------
@@ -75,13 +84,14 @@ def run_demo(out_dir: str | Path, *, n: int = 20000, snr_db: float = 10.0, seed:
         from .. import plots as P
 
         out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
+        if figure_paths is None:
+            out.mkdir(parents=True, exist_ok=True)
+        where = {name: Path(figure_paths[name]) if figure_paths else out / name for name in FIGURES}
         t = np.arange(valid.n) / system.fs
-        P.plot_io_slice(np.arange(ident.n) / system.fs, ident.u, ident.z, ident.y, out / "fig2_io_slice.png",
-                        seconds=50)
+        P.plot_io_slice(np.arange(ident.n) / system.fs, ident.u, ident.z, ident.y, where[FIGURES[0]], seconds=50)
         pred = model.evaluate([val_rec])
-        P.plot_measured_vs_predicted(t, val_rec.z, pred.free_run, out / "validation_free_run.png")
-        result["figures"] = [str(out / "fig2_io_slice.png"), str(out / "validation_free_run.png")]
+        P.plot_measured_vs_predicted(t, val_rec.z, pred.free_run, where[FIGURES[1]])
+        result["figures"] = [str(out / name) for name in FIGURES]
     result["elapsed_s"] = time.perf_counter() - t0
     return result
 
