@@ -18,11 +18,14 @@ from __future__ import annotations
 
 import itertools
 import math
+import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 from .data import input_names_for
 from .errors import NarmaxError, SpecError
+from .limits import check_candidate_count
 from .terms import Lagged, Term, get_basis, parse_terms
 
 __all__ = [
@@ -31,6 +34,7 @@ __all__ = [
     "polynomial_candidates",
     "additive_candidates",
     "polynomial_count",
+    "count_spec",
 ]
 
 
@@ -72,6 +76,23 @@ def polynomial_count(nu: int, nz: int, ne: int, degree: int, umin: int = 0) -> i
     """Number of terms of a single-input polynomial set by the paper's Eq. (4)."""
     n_vars = (nu - umin + 1) + nz + ne
     return math.comb(n_vars + degree, degree)
+
+
+def _monomial_count(n_vars: int, degree: int, what: str, *, check: bool = True) -> int:
+    """C(n_vars + degree, degree), refused by the candidate limit before it is computed if it is huge."""
+    if n_vars > 0 and degree > 0:
+        ln_count = math.lgamma(n_vars + degree + 1) - math.lgamma(degree + 1) - math.lgamma(n_vars + 1)
+        log10_count = ln_count / math.log(10)
+        if log10_count > 300:  # do not compute a number of hundreds of digits
+            check_candidate_count(0, what, log10_count=log10_count)
+    count = math.comb(n_vars + degree, degree)
+    if check:
+        check_candidate_count(count, what)
+    return count
+
+
+def _n_variables(nus: Sequence[int], umins: Sequence[int], nz: int, ne: int) -> int:
+    return sum(hi - lo + 1 for hi, lo in zip(nus, umins, strict=True)) + nz + ne
 
 
 def _input_lags(names: Sequence[str], nu: Sequence[int], umin: Sequence[int]) -> list[Lagged]:
@@ -121,12 +142,13 @@ def polynomial_candidates(
     _check_nonneg(nz=nz, ne=ne)
     if degree < 1:
         raise SpecError(f"degree must be >= 1, got {degree}")
+    spec = _poly_spec(nus, umins, nz, ne, degree, n_inputs)
+    _monomial_count(_n_variables(nus, umins, nz, ne), degree, f"candidate set {spec!r}")
     variables = _variables(names, nus, umins, nz, ne)
     terms = [Term.constant()]
     for d in range(1, degree + 1):
         for combo in itertools.combinations_with_replacement(variables, d):
             terms.append(Term((v, 1) for v in combo))
-    spec = _poly_spec(nus, umins, nz, ne, degree, n_inputs)
     return CandidateSet(tuple(terms), spec)
 
 
@@ -170,6 +192,8 @@ def additive_candidates(
     for label, s in (("su", su), ("sz", sz), ("se", se)):
         if not (math.isfinite(s) and s > 0):
             raise SpecError(f"scale {label} must be positive and finite, got {s}")
+    check_candidate_count(1 + 2 * _n_variables(nus, umins, nz, ne),
+                          f"candidate set {_lag_spec('additive', nus, umins, nz, ne, n_inputs) + ',basis=' + basis!r}")
     variables = _variables(names, nus, umins, nz, ne)
     linear = [Term(((v, 1),)) for v in variables]
     scale = {"z": sz, "e": se}
@@ -202,18 +226,15 @@ def parse_spec(spec: str, n_inputs: int = 1) -> CandidateSet:
     Raises
     ------
     SpecError
-        For an unknown kind, unknown or missing keys, or invalid values.
+        For an unknown kind, unknown or missing keys, invalid values, or an empty item
+        (``terms:u(n-1);;z(n-1)``, ``poly:nu=2,,nz=2``).
+    narmax.limits.LimitError
+        If the set would have more terms than the candidate limit (checked before it is generated).
     """
-    if not isinstance(spec, str) or ":" not in spec:
-        raise SpecError(f"malformed candidate spec {spec!r}: expected KIND:… with KIND poly, additive or terms")
-    kind, _, body = spec.partition(":")
-    kind = kind.strip()
+    kind, parsed = _read_spec(spec, n_inputs)
     if kind == "terms":
-        texts = [t.strip() for t in body.split(";") if t.strip()]
-        if not texts:
-            raise SpecError("candidate spec 'terms:' lists no terms")
         try:
-            terms = parse_terms(texts)
+            terms = parse_terms(parsed)
         except NarmaxError as exc:
             raise SpecError(f"candidate spec: {exc}") from None
         allowed = set(input_names_for(n_inputs)) | {"z", "e"}
@@ -225,6 +246,74 @@ def parse_spec(spec: str, n_inputs: int = 1) -> CandidateSet:
                     f"{', '.join(input_names_for(n_inputs))}"
                 )
         return CandidateSet(tuple(terms), "terms:" + ";".join(str(t) for t in terms))
+    if kind == "poly":
+        nu, nz, ne, degree, umin = parsed
+        return polynomial_candidates(nu, nz, ne, degree, umin=umin, n_inputs=n_inputs)
+    nu, nz, ne, basis, scales, umin = parsed
+    return additive_candidates(nu, nz, ne, basis=basis, umin=umin, n_inputs=n_inputs, **scales)
+
+
+def count_spec(spec: str, n_inputs: int = 1, *, check: bool = True) -> int:
+    """Number of terms of a candidate spec, without generating them (instant even for huge sets).
+
+    Parameters
+    ----------
+    spec : str
+        ``poly:…``, ``additive:…`` or ``terms:…``.
+    n_inputs : int, default 1
+        Number of input channels.
+    check : bool, default True
+        Refuse a count above the candidate limit (counts too large to compute, above 10^300, are always
+        refused).
+
+    Returns
+    -------
+    int
+        The count (for ``terms:`` the number of listed terms).
+
+    Raises
+    ------
+    SpecError
+        As :func:`parse_spec`, for a malformed spec.
+    narmax.limits.LimitError
+        If the count exceeds the candidate limit.
+    """
+    kind, parsed = _read_spec(spec, n_inputs, check=check)
+    if kind == "terms":
+        return len(parsed)
+    nus, umins = parsed[0], parsed[-1]
+    _normalise_inputs(nus, umins, n_inputs)
+    nz, ne = parsed[1], parsed[2]
+    _check_nonneg(nz=nz, ne=ne)
+    n_vars = _n_variables(nus, umins, nz, ne)
+    if kind == "poly":
+        if parsed[3] < 1:
+            raise SpecError(f"degree must be >= 1, got {parsed[3]}")
+        return _monomial_count(n_vars, parsed[3], f"candidate spec {spec!r}", check=check)
+    count = 1 + 2 * n_vars
+    if check:
+        check_candidate_count(count, f"candidate spec {spec!r}")
+    return count
+
+
+def _read_spec(spec: str, n_inputs: int, *, check: bool = True) -> tuple[str, Any]:
+    """The kind of a spec and its checked values (term texts, or the lags and options), nothing generated."""
+    if not isinstance(spec, str) or ":" not in spec:
+        raise SpecError(f"malformed candidate spec {spec!r}: expected KIND:… with KIND poly, additive or terms")
+    _check_n_inputs(n_inputs)
+    kind, _, body = spec.partition(":")
+    kind = kind.strip()
+    if kind == "terms":
+        texts = [t.strip() for t in body.split(";")]
+        if not body.strip():
+            raise SpecError("candidate spec 'terms:' lists no terms")
+        empty = [i + 1 for i, t in enumerate(texts) if not t]
+        if empty:
+            raise SpecError(f"candidate spec {_short(spec)!r} has an empty term (item {empty[0]} of {len(texts)}); "
+                            "separate terms by one ';'")
+        if check:
+            check_candidate_count(len(texts), f"candidate spec {_short(spec)!r}")
+        return kind, texts
     if kind not in ("poly", "additive"):
         raise SpecError(f"unknown candidate spec kind {kind!r} (expected poly, additive or terms)")
     values = _parse_keyvals(spec, body)
@@ -234,7 +323,7 @@ def parse_spec(spec: str, n_inputs: int = 1) -> CandidateSet:
         allowed = common | {"degree"}
         _reject_unknown(values, allowed, spec)
         nz, ne, degree = (_int(values, k, spec) for k in ("nz", "ne", "degree"))
-        return polynomial_candidates(nu, nz, ne, degree, umin=umin, n_inputs=n_inputs)
+        return kind, (nu, nz, ne, degree, umin)
     allowed = common | {"basis", "su", "sz", "se"}
     _reject_unknown(values, allowed, spec)
     nz, ne = (_int(values, k, spec) for k in ("nz", "ne"))
@@ -242,15 +331,30 @@ def parse_spec(spec: str, n_inputs: int = 1) -> CandidateSet:
     if basis is None:
         raise SpecError(f"candidate spec {spec!r} is missing basis=…")
     scales = {k: _float(values, k, spec, 1.0) for k in ("su", "sz", "se")}
-    return additive_candidates(nu, nz, ne, basis=basis, umin=umin, n_inputs=n_inputs, **scales)
+    return kind, (nu, nz, ne, basis, scales, umin)
+
+
+def _short(text: str, width: int = 80) -> str:
+    return text if len(text) <= width else text[: width - 3] + "..."
+
+
+def _check_n_inputs(n_inputs: int) -> None:
+    if isinstance(n_inputs, bool) or not isinstance(n_inputs, numbers.Integral):
+        raise SpecError(f"n_inputs must be an integer >= 1, got {n_inputs!r}")
+    if n_inputs < 1:
+        raise SpecError(f"n_inputs must be >= 1, got {n_inputs}")
+    check_candidate_count(int(n_inputs) + 1, f"a candidate set for {int(n_inputs):,} inputs")
 
 
 def _parse_keyvals(spec: str, body: str) -> dict[str, str]:
     values: dict[str, str] = {}
-    for part in body.split(","):
+    parts = body.split(",")
+    for i, part in enumerate(parts):
         part = part.strip()
         if not part:
-            continue
+            if i == len(parts) - 1 and len(parts) > 1:
+                raise SpecError(f"malformed candidate spec {spec!r}: it ends with ','")
+            raise SpecError(f"malformed candidate spec {spec!r}: empty item {i + 1} (expected key=value)")
         key, eq, val = part.partition("=")
         if not eq or not key.strip() or not val.strip():
             raise SpecError(f"malformed candidate spec {spec!r}: expected key=value, got {part!r}")
@@ -304,8 +408,7 @@ def _per_input(values: dict[str, str], n_inputs: int, spec: str) -> tuple[list[i
 
 
 def _normalise_inputs(nu, umin, n_inputs: int) -> tuple[list[str], list[int], list[int]]:
-    if n_inputs < 1:
-        raise SpecError(f"n_inputs must be >= 1, got {n_inputs}")
+    _check_n_inputs(n_inputs)
     names = input_names_for(n_inputs)
     nus = [int(nu)] * n_inputs if isinstance(nu, int) else [int(v) for v in nu]
     umins = [int(umin)] * n_inputs if isinstance(umin, int) else [int(v) for v in umin]

@@ -9,10 +9,11 @@ from typing import Any
 
 import numpy as np
 
-from .candidates import CandidateSet, parse_spec
+from .candidates import CandidateSet, count_spec, parse_spec
 from .data import Record, as_records
 from .errors import DataError, ParameterError
 from .estimation import check_alpha
+from .limits import check_design
 from .metrics import vaf
 from .model import NarmaxModel
 from .regressors import Design
@@ -163,6 +164,7 @@ class NarmaxRegressor:
         """
         t0 = time.perf_counter()
         records = self._records(X, y)
+        _check_design_size(self.candidates, records)
         cset = self._validate(records[0].n_inputs)
         for r in records:
             for j in range(r.n_inputs):
@@ -322,6 +324,17 @@ def fit_result_dict(
     if validation is not None:
         out["validation_fit"] = model.fit_metrics(validation)
     return out
+
+
+def _check_design_size(candidates: Any, records: list[Record]) -> None:
+    """Refuse, before the candidate set is generated, a regressor matrix above the memory limit."""
+    if isinstance(candidates, str):
+        count, what = count_spec(candidates, records[0].n_inputs, check=False), f"candidate spec {candidates!r}"
+    elif isinstance(candidates, CandidateSet | list | tuple):
+        count, what = len(candidates), "the candidate set"
+    else:
+        return  # _validate reports it
+    check_design(sum(r.n_samples for r in records), count, what)
 
 
 def _term_statistics(sel: SelectionResult) -> dict[str, np.ndarray]:

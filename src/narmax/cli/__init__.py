@@ -13,14 +13,18 @@ importing them, so it starts without SciPy, pandas, matplotlib or numba.
 
 from __future__ import annotations
 
+import contextlib
 import importlib
+import signal
+import threading
+from collections.abc import Iterator
 
 import click
 
 from .._version import __version__
 from ..errors import NarmaxError
 
-__all__ = ["main", "cli", "COMMANDS", "LazyGroup"]
+__all__ = ["main", "cli", "COMMANDS", "LazyGroup", "Terminated"]
 
 #: Command name -> (module, attribute, one-line help shown by ``narmax --help``).  The one-line help
 #: is the first sentence of the command's docstring (a test keeps the two equal).
@@ -94,6 +98,39 @@ def cli() -> None:
     """NARMAX identification with structure detection (bootstrap, t-test, stepwise, FROLS)."""
 
 
+class Terminated(KeyboardInterrupt):
+    """Raised in the main thread on ``SIGTERM`` while :func:`main` runs: the same clean stop as Ctrl-C."""
+
+
+def _terminate(signum: int, frame: object) -> None:
+    raise Terminated()
+
+
+@contextlib.contextmanager
+def _sigterm_interrupts() -> Iterator[None]:
+    """Turn ``SIGTERM`` into :class:`Terminated` (so worker processes are stopped as on Ctrl-C)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _terminate)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _message(exc: BaseException) -> str:
+    """The text of an error for the ``error:`` line; never empty."""
+    if isinstance(exc, MemoryError):
+        detail = str(exc).strip()
+        return "out of memory" + (f" ({detail})" if detail else "") + "; ask for less (see docs/interface.md, limits)"
+    if isinstance(exc, OSError) and exc.strerror:
+        where = f" {exc.filename!r}" if exc.filename else ""
+        return f"{exc.strerror}{where}"
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the command line and return its exit status.
 
@@ -105,25 +142,27 @@ def main(argv: list[str] | None = None) -> int:
     Returns
     -------
     int
-        0 on success, 2 on bad input (after one line ``error: …`` on stderr), 130 when interrupted.
+        0 on success; 2 on bad input, a failed computation or a file that cannot be written (after one line
+        ``error: …`` on stderr); 130 when interrupted (Ctrl-C), 143 when terminated (``SIGTERM``).
     """
     try:
-        cli.main(args=argv, prog_name="narmax", standalone_mode=False)
+        with _sigterm_interrupts():
+            cli.main(args=argv, prog_name="narmax", standalone_mode=False)
     except click.exceptions.Exit as exc:
         return int(exc.exit_code)
     except click.ClickException as exc:
-        click.echo(f"error: {exc.format_message()}", err=True)
+        click.echo(f"error: {exc.format_message() or type(exc).__name__}", err=True)
         return 2
     except click.exceptions.Abort:
         click.echo("error: interrupted", err=True)
         return 130
+    except Terminated:
+        click.echo("error: terminated (finished work is kept in the store)", err=True)
+        return 143
     except KeyboardInterrupt:
         click.echo("error: interrupted (finished work is kept in the store)", err=True)
         return 130
-    except NarmaxError as exc:
-        click.echo(f"error: {exc}", err=True)
-        return 2
-    except (OSError, MemoryError) as exc:
-        click.echo(f"error: {exc}", err=True)
+    except (NarmaxError, OSError, MemoryError) as exc:
+        click.echo(f"error: {_message(exc)}", err=True)
         return 2
     return 0

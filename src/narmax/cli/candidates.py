@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import click
 
+from .limits import limit_options
 from .output import Outputs
 
 __all__ = ["candidates"]
@@ -14,6 +15,7 @@ __all__ = ["candidates"]
 @click.option("--inputs", "n_inputs", type=click.IntRange(min=1), default=1, show_default=True,
               help="Number of input channels.")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write {spec, terms, count} here.")
+@limit_options("max_candidates")
 def candidates(spec: str, n_inputs: int, json_path: str | None) -> None:
     """List the candidate set of SPEC (poly:…, additive:…, terms:…)."""
     from ..candidates import parse_spec

@@ -8,6 +8,7 @@ import warnings
 import click
 
 from .data_options import DataOptions, data_options
+from .limits import limit_options
 from .methods import METHODS_HELP, list_methods_option
 from .output import Outputs, echo_warnings
 
@@ -30,6 +31,7 @@ __all__ = ["fit"]
                    "switches to prediction error when it does not converge.")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the result JSON here.")
 @click.option("--model-out", type=click.Path(dir_okay=False), help="Write the model JSON (load with NarmaxModel.load).")
+@limit_options("max_candidates", "max_memory")
 def fit(path: str, data: DataOptions, spec: str, method: str, alpha: float, n_bootstrap: int, seed: int,
         max_iter: int, estimator: str, json_path: str | None, model_out: str | None) -> None:
     """Structure detection (or, with --method none, estimation of the whole candidate set) on DATA.

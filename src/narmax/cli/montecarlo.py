@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import click
 
+from .limits import limit_options
 from .methods import METHODS_HELP, list_methods_option
 from .output import Outputs, figure_suffixes
 from .parsing import parse_int_grid, parse_list, parse_method_options, parse_snr_grid
@@ -60,6 +61,7 @@ DEFAULT_METHODS_TEXT = "bootstrap,ttest,stepwise"
               help="Write the per-term selection frequencies (CSV) here.")
 @click.option("--plot", "plot_path", type=click.Path(dir_okay=False), help="Write the Fig. 3-style figure here.")
 @click.option("--progress/--no-progress", default=True, show_default=True, help="Progress bar (on a terminal).")
+@limit_options("max_candidates", "max_memory", "max_grid")
 def montecarlo(system, snr_text, n_text, runs, methods_text, method_option, levels, alpha, n_bootstrap, spec, seed,
                jobs, scheduler, connect_timeout, store_path, max_tasks, json_path, csv_path, terms_csv_path,
                plot_path, progress) -> None:

@@ -11,6 +11,7 @@ import json
 import click
 
 from ..errors import NarmaxError
+from ..limits import check_grid_size
 
 __all__ = [
     "parse_list",
@@ -94,6 +95,8 @@ def parse_int_grid(text: str, option: str = "--n") -> list[int]:
     ------
     click.ClickException
         On an empty or malformed grid.
+    narmax.limits.LimitError
+        If the grid has more values than the grid limit (:mod:`narmax.limits`).
     """
     out: list[int] = []
     for item in parse_list(text, option):
@@ -105,7 +108,9 @@ def parse_int_grid(text: str, option: str = "--n") -> list[int]:
         if len(nums) == 1:
             out.append(nums[0])
         elif len(nums) == 3 and nums[2] > 0 and nums[1] >= nums[0]:
-            out.extend(range(nums[0], nums[1] + 1, nums[2]))
+            values = range(nums[0], nums[1] + 1, nums[2])
+            check_grid_size(len(out) + len(values), f"{option} {text!r}")  # before the values are made
+            out.extend(values)
         else:
             raise click.ClickException(
                 f"{option}: {item!r} is not a START:STOP:STEP range with STEP > 0 and STOP >= START"

@@ -12,6 +12,7 @@ from typing import Any
 import click
 
 from .data_options import DataOptions, data_options
+from .limits import limit_options
 from .methods import METHODS_HELP, list_methods_option
 from .output import Outputs, echo_warnings
 from .parsing import parse_scale_grid
@@ -111,6 +112,7 @@ def _write_plots(
               help="Length of the Fig. 5 slice: seconds with a known sampling rate, else samples "
                    f"[default: 10 s or {DEFAULT_SLICE_SAMPLES} samples].")
 @click.option("--progress/--no-progress", default=True, show_default=True, help="Progress bar (on a terminal).")
+@limit_options("max_candidates", "max_memory", "max_grid")
 def scale_search(
     ident: str,
     data: DataOptions,
@@ -147,6 +149,7 @@ def scale_search(
     cross-validated percent fit on VAL (or on the part of ID after --split).  The model with the highest
     validation VAF (--select) wins.  ID and VAL are CSV, MAT or Parquet files.
     """
+    from ..limits import check_grid_size
     from ..studies.scale_search import scale_search as run_search
 
     t0 = time.perf_counter()
@@ -157,7 +160,9 @@ def scale_search(
         raise click.ClickException(f"--slice must be a positive number, got {slice_len:g}")
     own = {"su": su, "sz": sz, "se": se}
     axes = {k: parse_scale_grid(v or scales, f"--{k}" if v else "--scales") for k, v in own.items()}
-    n_models = len(axes["su"]) * (len(axes["sz"]) if nz else 1) * (len(axes["se"]) if ne else 1)
+    sizes = [len(axes["su"]), len(axes["sz"]) if nz else 1, len(axes["se"]) if ne else 1]
+    n_models = math.prod(sizes)
+    check_grid_size(n_models, "the scale grid (" + " x ".join(map(str, sizes)) + ")")
     outputs = Outputs(inputs={"ID": ident, "--validation": data.validation})
     outputs.store("--out", store)
     outputs.file("--json", json_path)

@@ -16,6 +16,12 @@ In every mode the results are written to the optional :class:`~narmax.studies.st
 store are skipped — so an interrupted run (Ctrl-C, ``kill -9``, a lost cluster) is resumed by calling
 :func:`run_tasks` again with the same store.
 
+Workers die with their parent: Ctrl-C (and, on the command line, ``SIGTERM``, which :func:`narmax.cli.main`
+turns into the same interruption) stops the loky workers at once; if the parent is killed outright
+(``kill -9``), every loky worker notices within :data:`WATCH_INTERVAL_S` seconds that its parent is gone and
+exits (:func:`_watch_parent`, POSIX).  The size limits in effect (:mod:`narmax.limits`) are carried to the
+workers with each task.
+
 Reproducibility
 ---------------
 Results must never depend on the number of workers or on completion order.  Give every task its own
@@ -32,6 +38,8 @@ from __future__ import annotations
 import json
 import math
 import os
+import threading
+import time
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -41,6 +49,7 @@ from tqdm.auto import tqdm
 
 from ..errors import NarmaxError, ParameterError
 from ..io import to_jsonable
+from ..limits import current_limits, override_limits
 from ._checks import check_int
 from .store import ResultStore
 
@@ -216,10 +225,13 @@ def _normalise(key: str, result: Any) -> dict[str, Any]:
     return json.loads(json.dumps(to_jsonable(dict(result), where=f"result of task {key!r}")))
 
 
-def _keyed_call(func: Callable[[Any], Any], key: str, argument: Any) -> tuple[str, Any]:
-    """Worker-side call: returns ``(key, func(argument))`` and names the key in any error."""
+def _keyed_call(
+    func: Callable[[Any], Any], key: str, argument: Any, limits: Mapping[str, int] | None = None
+) -> tuple[str, Any]:
+    """Worker-side call: returns ``(key, func(argument))`` under the parent's size limits; names the key in errors."""
     try:
-        return key, func(argument)
+        with override_limits(**(limits or {})):
+            return key, func(argument)
     except Exception as exc:
         exc.add_note(f"(in narmax task {key!r})")
         raise
@@ -230,11 +242,53 @@ def _serial(func: Callable[[Any], Any], pending: list[tuple[str, Any]]) -> Itera
         yield _keyed_call(func, key, argument)
 
 
+#: Seconds between two looks of a worker process at its parent (see :func:`_watch_parent`).
+WATCH_INTERVAL_S = 0.5
+#: Exit status of a worker that found its parent gone.
+ORPHAN_EXIT_STATUS = 70
+
+
+def _watch_parent(parent_pid: int, interval: float = WATCH_INTERVAL_S) -> None:
+    """Worker initializer: exit this process within ``interval`` seconds of the death of ``parent_pid``.
+
+    A daemon thread looks every ``interval`` seconds whether this process was re-parented (its parent died,
+    whatever killed it, ``kill -9`` included) or ``parent_pid`` is gone, and then ends the process at once
+    with :func:`os._exit`: the result of an orphaned worker has nobody to go to.  POSIX only (elsewhere
+    nothing is watched).
+    """
+    if os.name != "posix" or os.getpid() == parent_pid:
+        return
+    first_ppid = os.getppid()
+
+    def gone() -> bool:
+        if os.getppid() != first_ppid:
+            return True
+        if first_ppid == parent_pid:
+            return False
+        try:
+            os.kill(parent_pid, 0)
+        except ProcessLookupError:
+            return True
+        except OSError:  # exists, owned by someone else
+            return False
+        return False
+
+    def watch() -> None:
+        while True:
+            time.sleep(interval)
+            if gone():
+                os._exit(ORPHAN_EXIT_STATUS)
+
+    threading.Thread(target=watch, name="narmax-parent-watch", daemon=True).start()
+
+
 def _joblib(func: Callable[[Any], Any], pending: list[tuple[str, Any]], jobs: int) -> Iterator[tuple[str, Any]]:
     from joblib import Parallel, delayed
 
-    parallel = Parallel(n_jobs=jobs, backend="loky", return_as="generator_unordered")
-    gen = parallel(delayed(_keyed_call)(func, key, argument) for key, argument in pending)
+    parallel = Parallel(n_jobs=jobs, backend="loky", return_as="generator_unordered",
+                        initializer=_watch_parent, initargs=(os.getpid(),))
+    limits = current_limits().to_dict()
+    gen = parallel(delayed(_keyed_call)(func, key, argument, limits) for key, argument in pending)
     try:
         yield from gen
     finally:
@@ -331,7 +385,8 @@ def _dask(
                 ) from None
         keys = [k for k, _ in pending]
         args = [a for _, a in pending]
-        futures = client.map(_keyed_call, [func] * len(pending), keys, args, pure=False)
+        limits = [current_limits().to_dict()] * len(pending)
+        futures = client.map(_keyed_call, [func] * len(pending), keys, args, limits, pure=False)
         for _, result in as_completed(futures, with_results=True, loop=client.loop):
             yield result
     finally:

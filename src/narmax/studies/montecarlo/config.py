@@ -19,6 +19,7 @@ import numpy as np
 from ...candidates import CandidateSet, parse_spec
 from ...errors import ParameterError
 from ...estimation import check_alpha
+from ...limits import check_design_memory, check_grid_size
 from ...selection import method_names
 from ...systems.benchmarks import KnownSystem, get_system
 from ...terms import Term
@@ -100,6 +101,9 @@ class MonteCarloConfig:
     ParameterError
         On an unknown system or method, an empty, malformed or duplicated grid, ``runs < 1``, ``alpha``
         outside (0, 1), ``n_bootstrap < 1``, a negative seed, or a data length too short for the candidate set.
+    narmax.limits.LimitError
+        If the study has more realizations than the grid limit, or the regressor matrix of its longest
+        record exceeds the memory limit.
     SpecError
         On a malformed candidate spec.
     """
@@ -123,6 +127,8 @@ class MonteCarloConfig:
         set_("snr_db", _check_snr_grid(sys_obj.default_snr_db if self.snr_db is None else self.snr_db))
         set_("n", _check_n_grid(sys_obj.default_n if self.n is None else self.n))
         set_("runs", check_int(self.runs, "runs", 1))
+        check_grid_size(len(self.snr_db) * len(self.n) * self.runs, f"the study ({len(self.snr_db)} SNR value(s) x "
+                        f"{len(self.n)} data length(s) x {self.runs:,} runs)")
         set_("methods", _check_methods(self.methods))
         set_("alpha", check_alpha(self.alpha))
         set_("n_bootstrap", check_int(self.n_bootstrap, "n_bootstrap", 1))
@@ -132,6 +138,7 @@ class MonteCarloConfig:
             raise ParameterError(f"candidates must be a candidate-set spec string, got {spec!r}")
         cset = _candidate_set(spec.strip())
         set_("candidates", cset.spec)
+        check_design_memory(max(self.n), len(cset))
         if self.levels not in LEVELS:
             raise ParameterError(f"levels must be one of {', '.join(LEVELS)}, got {self.levels!r}")
         user = _check_method_options(self.method_options, self.methods)

@@ -23,6 +23,7 @@ from ...candidates import additive_candidates
 from ...data import Record, as_records
 from ...errors import ParameterError, StoreError
 from ...estimation import check_alpha
+from ...limits import check_design_memory, check_grid_size
 from ...selection import method_names
 from .._checks import check_int
 from ..runner import run_tasks
@@ -158,6 +159,8 @@ def scale_search(
         If the records do not fit together.
     StoreError
         If ``store`` belongs to another configuration or data.
+    narmax.limits.LimitError
+        If the grid has more models than the grid limit, or the regressor matrix exceeds the memory limit.
     """
     t0 = time.perf_counter()
     ident = as_records(identification)
@@ -188,11 +191,13 @@ def scale_search(
         axes[1] = axes[1][:1]
     if ne == 0:
         axes[2] = axes[2][:1]
+    check_grid_size(math.prod(len(a) for a in axes), "the scale grid (" + " x ".join(str(len(a)) for a in axes) + ")")
     grid = scale_grid(*axes)
     n_inputs = ident[0].n_inputs
     # validate the spec once here rather than in 1,000 workers
-    additive_candidates(nu, nz, ne, basis=basis, su=axes[0][0], sz=axes[1][0], se=axes[2][0], umin=umin,
-                        n_inputs=n_inputs)
+    cset = additive_candidates(nu, nz, ne, basis=basis, su=axes[0][0], sz=axes[1][0], se=axes[2][0], umin=umin,
+                               n_inputs=n_inputs)
+    check_design_memory(sum(r.n_samples for r in ident), len(cset))
 
     config: dict[str, Any] = {
         "payload_version": PAYLOAD_VERSION,

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from ...errors import ParameterError
+from ...limits import check_grid_size
 from ..runner import TaskSeed
 
 __all__ = ["DEFAULT_SCALES", "parse_scales", "scale_grid", "scale_key", "candidate_spec", "combination_seed"]
@@ -58,7 +59,9 @@ def parse_scales(scales: str | float | Sequence[float]) -> tuple[float, ...]:
     ------
     ParameterError
         For malformed text, a non-positive step, ``stop < start``, a non-positive or non-finite scale,
-        a repeated scale, or more than 10,000 values.
+        or a repeated scale.
+    narmax.limits.LimitError
+        If a range has more values than the grid limit (:mod:`narmax.limits`).
     """
     if isinstance(scales, str):
         text = scales.strip()
@@ -71,9 +74,11 @@ def parse_scales(scales: str | float | Sequence[float]) -> tuple[float, ...]:
                 raise ParameterError(f"the step of scale range {text!r} must be positive")
             if stop < start:
                 raise ParameterError(f"scale range {text!r} has stop < start")
-            count = int(math.floor((stop - start) / step + 1e-9)) + 1
-            if count > 10_000:
-                raise ParameterError(f"scale range {text!r} has {count} values; at most 10,000 are allowed")
+            steps = (stop - start) / step + 1e-9
+            if not math.isfinite(steps):
+                check_grid_size(math.inf, f"scale range {text!r}")
+            count = int(math.floor(steps)) + 1
+            check_grid_size(count, f"scale range {text!r}")
             values: list[Any] = [start + i * step for i in range(count)]
         elif ":" in text:
             raise ParameterError(f"malformed scale range {text!r}: expected start:stop:step, e.g. 0.1:1.0:0.1")
@@ -122,8 +127,14 @@ def scale_grid(
     -------
     list of (float, float, float)
         In lexicographic order (``ν_u`` slowest); the default grid has 1,000 combinations.
+
+    Raises
+    ------
+    narmax.limits.LimitError
+        If the grid has more combinations than the grid limit (checked before it is built).
     """
     axes = [parse_scales(s) for s in (su, sz, se)]
+    check_grid_size(math.prod(len(a) for a in axes), "the scale grid (" + " x ".join(str(len(a)) for a in axes) + ")")
     return [(u, z, e) for u in axes[0] for z in axes[1] for e in axes[2]]
 
 
