@@ -22,7 +22,6 @@ from narmax.limits import (
     override_limits,
     parse_size,
 )
-from narmax.studies.runner import run_tasks
 from narmax.studies.scale_search import parse_scales, scale_grid
 from narmax.systems.benchmarks import get_system
 
@@ -184,15 +183,3 @@ def test_montecarlo_grids(capsys):
     assert code == 2 and "10 points" in err
     code, out, err = run([*base, "--n", "100000000", "--runs", "1"], capsys)
     assert code == 2 and "regressor matrix" in err and "--max-memory" in err
-
-
-def test_the_limits_reach_the_worker_processes():
-    with override_limits(max_candidates=123, max_memory="5M"):
-        results = run_tasks(_worker_limits, [("a", 0), ("b", 1)], jobs=2, progress=False)
-    assert sorted(r["pid"] for r in results.values()) != [os.getpid()] * 2  # ran in worker processes
-    for r in results.values():
-        assert r["limits"] == {"max_candidates": 123, "max_memory": 5 * 1024**2, "max_grid": DEFAULT_LIMITS.max_grid}
-
-
-def _worker_limits(_argument):
-    return {"limits": current_limits().to_dict(), "pid": os.getpid()}

@@ -18,6 +18,7 @@ import importlib
 import signal
 import threading
 from collections.abc import Iterator
+from typing import Any
 
 import click
 
@@ -75,6 +76,13 @@ class LazyGroup(click.Group):
         self.add_command(command, cmd_name)
         return command
 
+    def invoke(self, ctx: click.Context) -> Any:
+        """Run the command; an interruption leaves it as :class:`_Stopped` (click would print a blank line)."""
+        try:
+            return super().invoke(ctx)
+        except KeyboardInterrupt as exc:
+            raise _Stopped() from exc
+
     def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
         """The ``Commands:`` section of the help, from the table's short help texts (nothing is imported)."""
         names = self.list_commands(ctx)
@@ -98,11 +106,19 @@ def cli() -> None:
     """NARMAX identification with structure detection (bootstrap, t-test, stepwise, FROLS)."""
 
 
+class _Stopped(BaseException):
+    """A command was interrupted (Ctrl-C or SIGTERM); passes click, which would turn it into Abort."""
+
+
 class Terminated(KeyboardInterrupt):
     """Raised in the main thread on ``SIGTERM`` while :func:`main` runs: the same clean stop as Ctrl-C."""
 
 
+_TERMINATED = threading.Event()  # set by the handler: libraries may re-raise a plain KeyboardInterrupt
+
+
 def _terminate(signum: int, frame: object) -> None:
+    _TERMINATED.set()
     raise Terminated()
 
 
@@ -112,6 +128,7 @@ def _sigterm_interrupts() -> Iterator[None]:
     if threading.current_thread() is not threading.main_thread():
         yield
         return
+    _TERMINATED.clear()
     previous = signal.signal(signal.SIGTERM, _terminate)
     try:
         yield
@@ -153,14 +170,12 @@ def main(argv: list[str] | None = None) -> int:
     except click.ClickException as exc:
         click.echo(f"error: {exc.format_message() or type(exc).__name__}", err=True)
         return 2
-    except click.exceptions.Abort:
-        click.echo("error: interrupted", err=True)
-        return 130
-    except Terminated:
-        click.echo("error: terminated (finished work is kept in the store)", err=True)
-        return 143
-    except KeyboardInterrupt:
-        click.echo("error: interrupted (finished work is kept in the store)", err=True)
+    except (click.exceptions.Abort, KeyboardInterrupt, _Stopped):
+        kept = "no output file was written; a --out store keeps the finished work"
+        if _TERMINATED.is_set():
+            click.echo(f"error: terminated by SIGTERM ({kept})", err=True)
+            return 143
+        click.echo(f"error: interrupted ({kept})", err=True)
         return 130
     except (NarmaxError, OSError, MemoryError) as exc:
         click.echo(f"error: {_message(exc)}", err=True)
