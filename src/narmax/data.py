@@ -14,7 +14,7 @@ import numpy as np
 
 from .errors import DataError
 
-__all__ = ["Record", "as_records", "input_names_for"]
+__all__ = ["Record", "as_records", "as_signal", "input_names_for"]
 
 
 def input_names_for(n_inputs: int) -> list[str]:
@@ -22,6 +22,66 @@ def input_names_for(n_inputs: int) -> list[str]:
     if n_inputs < 1:
         raise DataError("a record needs at least one input column")
     return ["u"] if n_inputs == 1 else [f"u{i + 1}" for i in range(n_inputs)]
+
+
+def as_signal(values: object, what: str) -> np.ndarray:
+    """Samples of a signal as a float array; anything that is not real numbers is refused by name.
+
+    Parameters
+    ----------
+    values : array-like
+        The samples (a 1-D or 2-D array or nested list of real numbers).
+    what : str
+        The signal, for messages (``"input"``, ``"output"``).
+
+    Returns
+    -------
+    ndarray
+        The samples as float64 (not checked for finiteness or shape).
+
+    Raises
+    ------
+    DataError
+        For None, a scalar, text, complex numbers, ragged lists or other objects.
+    """
+    if values is None:
+        raise DataError(f"the {what} is missing (got None)")
+    if isinstance(values, str | bytes | dict | set):
+        raise DataError(f"the {what} must be an array of numbers, got {type(values).__name__}")
+    try:
+        arr = np.asarray(values)
+    except (ValueError, TypeError):
+        raise DataError(f"the {what} must be an array of numbers (its rows have different lengths)") from None
+    if arr.ndim == 0:
+        raise DataError(f"the {what} must be an array of samples, got the single value {arr.item()!r}")
+    if arr.dtype.kind == "c":
+        raise DataError(f"the {what} is complex; only real signals are supported")
+    if arr.dtype.kind in "US":
+        flat = arr.reshape(-1).tolist()
+        shown = next((v for v in flat if not _is_number_text(v)), flat[0] if flat else "")
+        raise DataError(f"the {what} must be numbers, got text such as {str(shown)!r}")
+    if arr.dtype.kind not in "biuf":
+        for v in arr.reshape(-1).tolist():
+            if isinstance(v, complex):
+                raise DataError(f"the {what} is complex; only real signals are supported")
+            if v is not None and (isinstance(v, bool) or not isinstance(v, int | float)):
+                raise DataError(f"the {what} must be numbers, got {v!r}")
+        try:
+            arr = np.asarray(arr.tolist(), dtype=float)
+        except (TypeError, ValueError, OverflowError):
+            raise DataError(f"the {what} must be an array of numbers") from None
+    arr = arr.astype(float, copy=False)
+    if arr.size == 0:
+        raise DataError(f"the {what} has no samples")
+    return arr
+
+
+def _is_number_text(text: object) -> bool:
+    try:
+        float(text)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return False
+    return True
 
 
 @dataclass(frozen=True)
@@ -47,12 +107,12 @@ class Record:
     output_column: str = "z"
 
     def __post_init__(self) -> None:
-        u = np.asarray(self.u, dtype=float)
+        u = as_signal(self.u, "input")
         if u.ndim == 1:
             u = u[:, None]
         if u.ndim != 2:
             raise DataError(f"input must be a 1-D or 2-D array, got {u.ndim} dimensions")
-        z = np.asarray(self.z, dtype=float)
+        z = as_signal(self.z, "output")
         if z.ndim == 2 and z.shape[1] == 1:
             z = z[:, 0]
         if z.ndim != 1:
@@ -61,10 +121,10 @@ class Record:
             raise DataError(f"inputs and output have different lengths ({u.shape[0]} vs {z.shape[0]} samples)")
         if not np.all(np.isfinite(u)):
             bad = int(np.argwhere(~np.isfinite(u))[0, 0])
-            raise DataError(f"input contains a non-finite value (first at sample {bad})")
+            raise DataError(f"input contains a non-finite value (first at index {bad}, 0-based)")
         if not np.all(np.isfinite(z)):
             bad = int(np.flatnonzero(~np.isfinite(z))[0])
-            raise DataError(f"output contains a non-finite value (first at sample {bad})")
+            raise DataError(f"output contains a non-finite value (first at index {bad}, 0-based)")
         if self.fs is not None and not (np.isfinite(self.fs) and self.fs > 0):
             raise DataError(f"sampling rate must be positive and finite, got {self.fs}")
         cols = tuple(self.input_columns) or tuple(input_names_for(u.shape[1]))
@@ -115,7 +175,9 @@ def as_records(data: Record | Sequence[Record] | tuple[np.ndarray, np.ndarray]) 
     if isinstance(data, Record):
         return [data]
     if isinstance(data, tuple) and len(data) == 2 and not isinstance(data[0], Record):
-        return [Record(np.asarray(data[0]), np.asarray(data[1]))]
+        return [Record(data[0], data[1])]
+    if isinstance(data, np.ndarray) or not isinstance(data, Sequence):
+        raise DataError(f"expected a Record, a list of Records or a (u, z) pair, got {type(data).__name__}")
     records = list(data)
     if not records:
         raise DataError("no records given")

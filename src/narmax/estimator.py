@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from .candidates import CandidateSet, count_spec, parse_spec
-from .data import Record, as_records
+from .data import Record, as_records, as_signal
 from .errors import DataError, ParameterError
 from .estimation import check_alpha
 from .limits import check_design
@@ -138,9 +138,11 @@ class NarmaxRegressor:
     @staticmethod
     def _records(X, y) -> list[Record]:
         if y is None:
+            if not isinstance(X, Record | list | tuple):
+                raise DataError("the output y is missing: call fit(u, z) with the measured output, or fit(records)")
             return as_records(X)
-        u = np.asarray(X, dtype=float)
-        z = np.asarray(y, dtype=float)
+        u = as_signal(X, "input")
+        z = as_signal(y, "output")
         if u.ndim == 1:
             u = u[:, None]
         if u.shape[0] != z.shape[0]:
@@ -166,6 +168,7 @@ class NarmaxRegressor:
         records = self._records(X, y)
         _check_design_size(self.candidates, records)
         cset = self._validate(records[0].n_inputs)
+        _check_lengths(records, cset.max_lag())
         for r in records:
             for j in range(r.n_inputs):
                 col = r.u[:, j]
@@ -248,7 +251,7 @@ class NarmaxRegressor:
         if y is None and not isinstance(X, Record | list):
             if mode == "one_step":
                 raise ParameterError("one-step prediction needs the measured output y")
-            u = np.asarray(X, dtype=float)
+            u = as_signal(X, "input")
             y = np.zeros(u.shape[0])
         records = self._records(X, y)
         return model.simulate(records) if mode == "free_run" else model.predict(records)
@@ -335,6 +338,15 @@ def _check_design_size(candidates: Any, records: list[Record]) -> None:
     else:
         return  # _validate reports it
     check_design(sum(r.n_samples for r in records), count, what)
+
+
+def _check_lengths(records: list[Record], max_lag: int) -> None:
+    """Refuse records not longer than the lags of the candidate set (numbered from 1)."""
+    for i, r in enumerate(records):
+        if r.n_samples <= max_lag:
+            which = "the data" if len(records) == 1 else f"record {i + 1} of {len(records)}"
+            raise DataError(f"{which} has {r.n_samples} sample(s); the candidate set reaches back {max_lag} samples, "
+                            f"so it needs more than {max_lag}")
 
 
 def _term_statistics(sel: SelectionResult) -> dict[str, np.ndarray]:

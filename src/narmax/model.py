@@ -95,13 +95,13 @@ class NarmaxModel:
 
     def __post_init__(self) -> None:
         self.terms = parse_terms(self.terms)
-        self.coefficients = np.asarray(self.coefficients, dtype=float).reshape(-1)
+        self.coefficients = _real_vector(self.coefficients, "coefficients")
         if self.coefficients.shape[0] != len(self.terms):
             raise NarmaxError(f"{len(self.terms)} terms but {self.coefficients.shape[0]} coefficients")
         for name in ("std_errors", "ci_low", "ci_high"):
             v = getattr(self, name)
             if v is not None:
-                v = np.asarray(v, dtype=float).reshape(-1)
+                v = _real_vector(v, name)
                 if v.shape != self.coefficients.shape:
                     raise NarmaxError(f"{name} has {v.shape[0]} entries for {len(self.terms)} terms")
                 setattr(self, name, v)
@@ -352,15 +352,48 @@ class NarmaxModel:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> NarmaxModel:
-        """Rebuild a model from :meth:`to_dict` output (or a ``narmax fit`` JSON)."""
+        """Rebuild a model from :meth:`to_dict` output (or a ``narmax fit`` JSON).
+
+        Parameters
+        ----------
+        data : dict
+            The model JSON.  With ``"format"`` it must be ``"narmax-model"`` of a version this narmax reads
+            (1); without, a ``narmax fit --json`` result.
+
+        Returns
+        -------
+        NarmaxModel
+
+        Raises
+        ------
+        DataError
+            If the JSON is not a narmax model (format), is of a newer version, or has missing, malformed,
+            non-finite or inconsistent entries (the message names the key and the term).
+        """
+        if not isinstance(data, dict):
+            raise DataError(f"a model file holds a JSON object, not {_json_kind(data)}")
+        if "format" in data or "version" in data:
+            _check_format(data.get("format"), data.get("version"))
         try:
             terms = data["terms"]
             coefs = data["coefficients"]
-        except (KeyError, TypeError):
-            raise NarmaxError("model JSON needs 'terms' and 'coefficients'") from None
+        except KeyError:
+            raise DataError("model JSON needs 'terms' and 'coefficients'") from None
+        if not isinstance(terms, list) or not all(isinstance(t, str) for t in terms):
+            raise DataError("model JSON: 'terms' must be a list of term texts")
+        theta = _model_vector(coefs, "coefficients", terms, finite=True)
         inputs = data.get("inputs") or []
-        n_inputs = int(data.get("n_inputs", len(inputs) or 1))
-        info = dict(data.get("info", {}))
+        if not isinstance(inputs, list) or not all(isinstance(c, str) for c in inputs):
+            raise DataError("model JSON: 'inputs' must be a list of column names")
+        n_inputs = data.get("n_inputs", len(inputs) or 1)
+        if isinstance(n_inputs, bool) or not isinstance(n_inputs, int) or n_inputs < 1:
+            raise DataError(f"model JSON: 'n_inputs' must be a positive integer, got {n_inputs!r}")
+        if inputs and len(inputs) != n_inputs:
+            raise DataError(f"model JSON: {len(inputs)} input names for n_inputs = {n_inputs}")
+        info = data.get("info", {})
+        if not isinstance(info, dict):
+            raise DataError("model JSON: 'info' must be an object")
+        info = dict(info)
         interval = data.get("interval")
         if interval is None:  # written before the interval kind was recorded
             method = data.get("method") or info.get("method")
@@ -368,23 +401,44 @@ class NarmaxModel:
         estimator = data.get("estimator")
         if estimator is None and isinstance(data.get("els"), dict):  # a `narmax fit` JSON
             estimator = data["els"].get("estimator")
-        return cls(
-            terms=terms,
-            coefficients=np.asarray(coefs, dtype=float),
-            std_errors=data.get("std_errors"),
-            ci_low=data.get("ci_low"),
-            ci_high=data.get("ci_high"),
-            sigma2=float(data.get("sigma2", float("nan"))),
-            dof=int(data.get("dof", 0)),
-            n_inputs=n_inputs,
-            input_columns=tuple(inputs),
-            output_column=data.get("output", "z"),
-            alpha=float(data.get("alpha", 0.05)),
-            info=info,
-            estimator=estimator,
-            interval=interval,
-            statistics=data.get("statistics"),
-        )
+        if estimator not in (None, "ls", "els", "pem"):
+            raise DataError(f"model JSON: unknown estimator {estimator!r} (expected ls, els or pem)")
+        statistics = data.get("statistics")
+        if statistics is not None:
+            if not isinstance(statistics, dict):
+                raise DataError("model JSON: 'statistics' must be an object of per-term lists")
+            statistics = {str(k): _model_vector(v, f"statistics.{k}", terms) for k, v in statistics.items()}
+        output = data.get("output", "z")
+        if not isinstance(output, str):
+            raise DataError(f"model JSON: 'output' must be a column name, got {output!r}")
+        alpha = _model_number(data.get("alpha", 0.05), "alpha")
+        if not 0.0 < alpha < 1.0:
+            raise DataError(f"model JSON: 'alpha' must be in (0, 1), got {alpha!r}")
+        dof = data.get("dof", 0)
+        if isinstance(dof, bool) or not isinstance(dof, int) or dof < 0:
+            raise DataError(f"model JSON: 'dof' must be a non-negative integer, got {dof!r}")
+        try:
+            return cls(
+                terms=terms,
+                coefficients=theta,
+                std_errors=_model_vector(data.get("std_errors"), "std_errors", terms),
+                ci_low=_model_vector(data.get("ci_low"), "ci_low", terms),
+                ci_high=_model_vector(data.get("ci_high"), "ci_high", terms),
+                sigma2=_model_number(data.get("sigma2", float("nan")), "sigma2"),
+                dof=dof,
+                n_inputs=n_inputs,
+                input_columns=tuple(inputs),
+                output_column=output,
+                alpha=alpha,
+                info=info,
+                estimator=estimator,
+                interval=interval,
+                statistics=statistics,
+            )
+        except DataError:
+            raise
+        except NarmaxError as exc:
+            raise DataError(f"model JSON: {exc}") from None
 
     def to_json(self, **kwargs) -> str:
         """JSON text of :meth:`to_dict`."""
@@ -392,11 +446,14 @@ class NarmaxModel:
 
     @classmethod
     def from_json(cls, text: str) -> NarmaxModel:
-        """Parse :meth:`to_json` output."""
+        """Parse :meth:`to_json` output (checked as :meth:`from_dict` checks)."""
         try:
-            return cls.from_dict(json.loads(text))
+            data = json.loads(text)
         except json.JSONDecodeError as exc:
             raise NarmaxError(f"not valid model JSON: {exc}") from None
+        except RecursionError:
+            raise NarmaxError("not valid model JSON: nested too deeply") from None
+        return cls.from_dict(data)
 
     def save(self, path: str | Path) -> None:
         """Write the model as JSON (atomically: no partial file is ever left)."""
@@ -406,9 +463,112 @@ class NarmaxModel:
 
     @classmethod
     def load(cls, path: str | Path) -> NarmaxModel:
-        """Read a model written by :meth:`save` (or a ``narmax fit --json`` file)."""
+        """Read a model written by :meth:`save` (or a ``narmax fit --json`` file).
+
+        Parameters
+        ----------
+        path : str or Path
+            The file.
+
+        Returns
+        -------
+        NarmaxModel
+
+        Raises
+        ------
+        NarmaxError
+            If the file cannot be read or is not valid JSON; :class:`DataError` (a ``NarmaxError``) if it is
+            not a valid model (see :meth:`from_dict`).  Every message names the file.
+        """
         try:
-            text = Path(path).read_text()
+            text = Path(path).read_bytes().decode("utf-8")
         except OSError as exc:
-            raise NarmaxError(f"cannot read model file {path}: {exc.strerror}") from None
-        return cls.from_json(text)
+            raise NarmaxError(f"cannot read model file {str(path)!r}: {exc.strerror or exc}") from None
+        except UnicodeDecodeError:
+            raise DataError(f"model file {str(path)!r} is not a UTF-8 text (JSON) file") from None
+        try:
+            return cls.from_json(text)
+        except NarmaxError as exc:
+            raise type(exc)(f"model file {str(path)!r}: {exc}") from None
+
+
+def _json_kind(value: Any) -> str:
+    return {list: "a list", str: "a string", bool: "a boolean", type(None): "null"}.get(type(value), "a number")
+
+
+def _check_format(fmt: Any, version: Any) -> None:
+    """Refuse JSON that is not a narmax model file of a version this narmax reads."""
+    if fmt != "narmax-model":
+        raise DataError(f"not a narmax model file: format {fmt!r} (expected 'narmax-model')")
+    if isinstance(version, bool) or not isinstance(version, int) or version < 1:
+        raise DataError(f"model file has an invalid version {version!r} (expected an integer >= 1)")
+    if version > FORMAT_VERSION:
+        raise DataError(f"model file version {version} is newer than this narmax reads (version {FORMAT_VERSION}); "
+                        "upgrade narmax to load it")
+
+
+def _model_number(value: Any, key: str) -> float:
+    if value is None:
+        return float("nan")
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise DataError(f"model JSON: '{key}' must be a number, got {value!r}")
+    try:
+        return float(value)
+    except OverflowError:
+        raise DataError(f"model JSON: '{key}' is too large for a float") from None
+
+
+def _model_vector(values: Any, key: str, terms: list[str], *, finite: bool = False) -> np.ndarray | None:
+    """One number per term (None entries are NaN unless ``finite``); None for a missing optional key."""
+    if values is None and not finite:
+        return None
+    if not isinstance(values, list):
+        raise DataError(f"model JSON: '{key}' must be a list of numbers, one per term")
+    if len(values) != len(terms):
+        raise DataError(f"model JSON: {len(terms)} terms but {len(values)} entries in '{key}'")
+    out = np.empty(len(values))
+    for i, v in enumerate(values):
+        if v is None and not finite:
+            out[i] = np.nan
+            continue
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise DataError(f"model JSON: '{key}' of term {terms[i]!r} is {v!r}, not a number")
+        try:
+            out[i] = float(v)
+        except OverflowError:
+            out[i] = np.inf if v > 0 else -np.inf
+        if finite and not np.isfinite(out[i]):
+            raise DataError(f"model JSON: '{key}' of term {terms[i]!r} is {v!r}; a model needs finite coefficients")
+    return out
+
+
+def _real_vector(values: Any, name: str) -> np.ndarray:
+    """``values`` as a 1-D float array; text, complex numbers, None and other objects are refused by name."""
+    try:
+        arr = np.asarray(values)
+    except ValueError:  # ragged nesting
+        raise DataError(f"{name} must be a flat list of numbers") from None
+    if arr.dtype.kind in "biuf":
+        return arr.astype(float).reshape(-1)
+    flat = arr.reshape(-1).tolist()
+    if arr.dtype.kind in "US":  # mixed numbers and text become all text: name the first non-number
+        flat = sorted(flat, key=lambda v: _is_number_text(v))[:1]
+    for v in flat:
+        if isinstance(v, str | bytes):
+            raise DataError(f"{name} must be numbers, got the text {v!r}")
+        if isinstance(v, complex):
+            raise DataError(f"{name} are complex; a NARMAX model has real coefficients")
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise DataError(f"{name} must be numbers, got {v!r}")
+    try:
+        return np.asarray(arr.tolist(), dtype=float).reshape(-1)
+    except (TypeError, ValueError, OverflowError):
+        raise DataError(f"{name} must be a flat list of numbers") from None
+
+
+def _is_number_text(text: Any) -> bool:
+    try:
+        float(text)
+    except (TypeError, ValueError):
+        return False
+    return True

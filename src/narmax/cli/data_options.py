@@ -86,6 +86,32 @@ class DataOptions:
         if self.columns is not None:
             parse_columns(self.columns, "--columns")
 
+    def check_lengths(self, loaded: LoadedData, max_lag: int, why: str) -> None:
+        """Refuse records not longer than the lags the candidates reach back (before any fit).
+
+        Parameters
+        ----------
+        loaded : LoadedData
+            The records of :meth:`load`.
+        max_lag : int
+            The largest lag of the candidate set.
+        why : str
+            What sets the lag, for the message (e.g. ``"the candidates"``).
+
+        Raises
+        ------
+        click.ClickException
+            Naming the record (DATA, --validation VAL or the part after --split N).
+        """
+        where = {"identification": "the identification data", "validation": (
+            f"--validation {self.validation!r}" if self.validation else f"the part after --split {self.split}")}
+        for key, record in (("identification", loaded.identification), ("validation", loaded.validation)):
+            if record is not None and record.n_samples <= max_lag:
+                raise click.ClickException(
+                    f"{where[key]} has {record.n_samples} sample(s); {why} reach back {max_lag} samples, so it needs "
+                    f"more than {max_lag}"
+                )
+
     def load(self, path: str, *, fs: float | None = None) -> LoadedData:
         """Load the identification record from ``path`` and the validation record the options name.
 

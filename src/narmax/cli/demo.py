@@ -5,9 +5,11 @@ The work is done by :func:`narmax.studies.demo.run_demo`; this module prints its
 
 from __future__ import annotations
 
+import math
+
 import click
 
-from .methods import METHODS_HELP, list_methods_option
+from .methods import METHODS_HELP, check_method, list_methods_option
 from .output import Outputs, echo_warnings
 
 __all__ = ["demo"]
@@ -18,7 +20,7 @@ __all__ = ["demo"]
               help="Folder for the figures and demo.json.")
 @click.option("--n", "n", type=click.IntRange(min=100), default=20000, show_default=True, help="Samples.")
 @click.option("--snr-db", type=float, default=10.0, show_default=True, help="Output SNR in dB.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed.")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed.")
 @click.option("--method", default="bootstrap", show_default=True, help=f"Structure-detection method: {METHODS_HELP}.")
 @list_methods_option
 @click.option("--n-bootstrap", type=click.IntRange(min=1), default=100, show_default=True)
@@ -28,6 +30,9 @@ def demo(out_dir: str, n: int, snr_db: float, seed: int, method: str, n_bootstra
     from ..io import to_jsonable
     from ..studies.demo import FIGURES, PAPER_CANDIDATES, run_demo
 
+    if not math.isfinite(snr_db):
+        raise click.ClickException(f"--snr-db must be finite, got {snr_db}")
+    check_method(method)
     outputs = Outputs()
     outputs.folder("--out", out_dir, ("demo.json", *FIGURES))
     outputs.file("--json", json_path)

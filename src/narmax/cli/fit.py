@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import time
 import warnings
+from typing import Any
 
 import click
 
 from .data_options import DataOptions, data_options
 from .limits import limit_options
-from .methods import METHODS_HELP, list_methods_option
+from .methods import METHODS_HELP, check_method, list_methods_option
 from .output import Outputs, echo_warnings
 
 __all__ = ["fit"]
@@ -22,9 +23,11 @@ __all__ = ["fit"]
               help="Candidate-set spec.")
 @click.option("--method", default="bootstrap", show_default=True, help=f"Structure-detection method: {METHODS_HELP}.")
 @list_methods_option
-@click.option("--alpha", type=float, default=0.05, show_default=True, help="Significance level.")
-@click.option("--n-bootstrap", type=int, default=100, show_default=True, help="Bootstrap replicates B.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of every random draw.")
+@click.option("--alpha", type=click.FloatRange(0, 1, min_open=True, max_open=True), default=0.05, show_default=True,
+              help="Significance level.")
+@click.option("--n-bootstrap", type=click.IntRange(min=1), default=100, show_default=True,
+              help="Bootstrap replicates B.")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed of every random draw.")
 @click.option("--max-iter", type=click.IntRange(min=1), default=50, show_default=True, help="ELS iteration limit.")
 @click.option("--estimator", type=click.Choice(["auto", "els", "pem"]), default="auto", show_default=True,
               help="Estimator of models with noise terms: ELS, prediction error (Gauss-Newton), or ELS that "
@@ -45,10 +48,14 @@ def fit(path: str, data: DataOptions, spec: str, method: str, alpha: float, n_bo
     outputs.file("--json", json_path)
     outputs.file("--model-out", model_out)
     data.check()
+    check_method(method)
     outputs.check()
-    record, val_rec, _ = data.load(path)
+    loaded = data.load(path)
+    record, val_rec = loaded.identification, loaded.validation
+    cset = _candidate_set(spec, record)
+    data.check_lengths(loaded, cset.max_lag(), "the candidates")
     val = None if val_rec is None else [val_rec]
-    est = NarmaxRegressor(candidates=spec, method=method, alpha=alpha, n_bootstrap=n_bootstrap, seed=seed,
+    est = NarmaxRegressor(candidates=cset, method=method, alpha=alpha, n_bootstrap=n_bootstrap, seed=seed,
                           max_iter=max_iter, method_options={"estimator": estimator})
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -65,3 +72,12 @@ def fit(path: str, data: DataOptions, spec: str, method: str, alpha: float, n_bo
     with outputs:
         outputs.json("--json", result)
         outputs.text("--model-out", est.model_.to_json(indent=2))
+
+
+def _candidate_set(spec: str, record: Any) -> Any:
+    """The candidate set of ``spec``, refused by the size limits before it is generated."""
+    from ..candidates import count_spec, parse_spec
+    from ..limits import check_design
+
+    check_design(record.n_samples, count_spec(spec, record.n_inputs, check=False), f"candidate spec {spec!r}")
+    return parse_spec(spec, record.n_inputs)

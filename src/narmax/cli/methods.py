@@ -13,7 +13,7 @@ from typing import Any
 
 import click
 
-__all__ = ["BUILTIN_METHODS", "METHODS_HELP", "list_methods_option"]
+__all__ = ["BUILTIN_METHODS", "METHODS_HELP", "list_methods_option", "check_method"]
 
 #: The built-in structure-detection methods, as registered by :mod:`narmax.selection`.
 BUILTIN_METHODS = ("bootstrap", "ttest", "stepwise", "frols", "frols+bootstrap", "frols+ttest", "none")
@@ -30,6 +30,28 @@ def _list_methods(ctx: click.Context, _param: click.Parameter, value: bool) -> N
     for name in method_names():
         click.echo(name)
     ctx.exit(0)
+
+
+def check_method(name: str, option: str = "--method") -> None:
+    """Refuse an unknown structure-detection method before any work (imports the registry).
+
+    Parameters
+    ----------
+    name : str
+        The option value.
+    option : str, default "--method"
+        The option, for the message.
+
+    Raises
+    ------
+    click.ClickException
+        If no method of that name is registered.
+    """
+    from ..selection import method_names
+
+    known = method_names()
+    if name not in known:
+        raise click.ClickException(f"{option} {name!r} is not a structure-detection method (known: {', '.join(known)})")
 
 
 def list_methods_option(command: Callable[..., Any]) -> Callable[..., Any]:

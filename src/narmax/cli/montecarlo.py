@@ -7,12 +7,14 @@ the 27-term additive tanh candidate set.  The study is :mod:`narmax.studies.mont
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import click
 
 from .limits import limit_options
 from .methods import METHODS_HELP, list_methods_option
 from .output import Outputs, figure_suffixes
-from .parsing import parse_int_grid, parse_list, parse_method_options, parse_snr_grid
+from .parsing import check_execution, parse_int_grid, parse_list, parse_method_options, parse_snr_grid
 
 __all__ = ["montecarlo"]
 
@@ -40,17 +42,20 @@ DEFAULT_METHODS_TEXT = "bootstrap,ttest,stepwise"
               help="Option of one method (repeatable; METHOD 'all' = every method), e.g. ttest:correction=none.")
 @click.option("--levels", type=click.Choice(["paper", "library"]), default="paper", show_default=True,
               help="paper: every term tested at --alpha (Sec. VI); library: the methods' defaults (Bonferroni).")
-@click.option("--alpha", type=float, default=0.05, show_default=True, help="Significance level (0.05 = 95 %).")
-@click.option("--n-bootstrap", type=int, default=100, show_default=True, help="Bootstrap replicates B.")
+@click.option("--alpha", type=click.FloatRange(0, 1, min_open=True, max_open=True), default=0.05, show_default=True,
+              help="Significance level (0.05 = 95 %).")
+@click.option("--n-bootstrap", type=click.IntRange(min=1), default=100, show_default=True,
+              help="Bootstrap replicates B.")
 @click.option("--candidates", "spec", default=None,
               help="Candidate-set spec.  [default: the system's; aeroelastic additive:nu=4,nz=4,ne=4,basis=tanh]")
-@click.option("--seed", type=int, default=0, show_default=True, help="Study seed (SeedSequence entropy).")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Study seed (SeedSequence entropy).")
 @click.option("--jobs", type=int, default=1, show_default=True,
               help="Worker processes (joblib); -1 = one per CPU.  With --scheduler local: Dask workers.")
 @click.option("--scheduler", default=None,
               help="Dask distributed: 'local', 'local:N' (LocalCluster), tcp://HOST:PORT or a scheduler JSON file.")
-@click.option("--connect-timeout", type=float, default=8.0, show_default=True,
-              help="Seconds to wait for a remote Dask scheduler.")
+@click.option("--connect-timeout", type=click.FloatRange(min=0, min_open=True, max=3600), default=8.0,
+              show_default=True, help="Seconds to wait for a remote Dask scheduler.")
 @click.option("--out", "store_path", type=click.Path(dir_okay=False), default=None,
               help="Result store (SQLite); every finished realization is committed; rerun to resume.")
 @click.option("--max-tasks", type=click.IntRange(min=0), default=None,
@@ -86,6 +91,7 @@ def montecarlo(system, snr_text, n_text, runs, methods_text, method_option, leve
     outputs.file("--csv", csv_path)
     outputs.file("--terms-csv", terms_csv_path)
     outputs.file("--plot", plot_path, suffixes=figure_suffixes() if plot_path else None)
+    check_execution(jobs, scheduler)
     outputs.check()
     snr = parse_snr_grid(snr_text) if snr_text is not None else None
     ns = parse_int_grid(n_text) if n_text is not None else None
@@ -96,6 +102,14 @@ def montecarlo(system, snr_text, n_text, runs, methods_text, method_option, leve
     config = MonteCarloConfig(system=system, snr_db=snr, n=ns, runs=runs, methods=methods, alpha=alpha,
                               n_bootstrap=n_bootstrap, candidates=spec, seed=seed, method_options=options or None,
                               levels=levels)
+    if method_option:
+        _check_method_options(config)
+    if store_path is not None and max_tasks != 0 and Path(store_path).exists():
+        from ..studies.montecarlo import STUDY_KIND
+        from ..studies.store import ResultStore
+
+        with ResultStore(store_path, config.store_identity(), STUDY_KIND):  # another study's store: refused now
+            pass
     if store_path is None:
         click.echo("note: no --out store; an interruption loses every finished realization", err=True)
     click.echo(
@@ -119,3 +133,13 @@ def montecarlo(system, snr_text, n_text, runs, methods_text, method_option, leve
         outputs.text("--terms-csv", frequencies_csv(summary))
         if plot_path:
             plot_rates(summary, outputs.stage("--plot"))
+
+
+def _check_method_options(config) -> None:
+    """Try the given method options on one tiny realization, so that a bad option is refused before the study."""
+    from dataclasses import replace
+
+    from ..studies.montecarlo import realization_task
+
+    short = replace(config, snr_db=config.snr_db[:1], n=(min(config.n),), runs=1, n_bootstrap=2)
+    realization_task(short.tasks()[0][1])  # raises ParameterError for an unknown or malformed option

@@ -14,6 +14,7 @@ from ..errors import NarmaxError
 from ..limits import check_grid_size
 
 __all__ = [
+    "check_execution",
     "parse_list",
     "parse_columns",
     "parse_int_grid",
@@ -182,6 +183,32 @@ def parse_scale_grid(text: str, option: str) -> tuple[float, ...]:
         return parse_scales(text)
     except NarmaxError as exc:
         raise click.ClickException(f"{option}: {exc}") from None
+
+
+def check_execution(jobs: int, scheduler: str | None) -> None:
+    """Refuse a bad ``--jobs`` or ``--scheduler`` before any work (and before any banner).
+
+    Parameters
+    ----------
+    jobs : int
+        ``--jobs``: a positive number of worker processes or -1 (one per CPU).
+    scheduler : str or None
+        ``--scheduler``: ``local``, ``local:N`` (N >= 1), an address or a scheduler file.
+
+    Raises
+    ------
+    click.ClickException
+        Naming the option.
+    """
+    if jobs == 0 or jobs < -1:
+        raise click.ClickException(f"--jobs must be a positive integer or -1 (one per CPU), got {jobs}")
+    if scheduler is None:
+        return
+    text = scheduler.strip()
+    if not text:
+        raise click.ClickException("--scheduler is empty (use local, local:N, tcp://HOST:PORT or a scheduler file)")
+    if text.startswith("local:") and not (text[6:].isdigit() and int(text[6:]) >= 1):
+        raise click.ClickException(f"--scheduler {scheduler!r}: local:N needs a positive number of workers N")
 
 
 def parse_method_options(items: tuple[str, ...], methods: list[str]) -> dict[str, dict[str, object]]:

@@ -13,9 +13,9 @@ import click
 
 from .data_options import DataOptions, data_options
 from .limits import limit_options
-from .methods import METHODS_HELP, list_methods_option
+from .methods import METHODS_HELP, check_method, list_methods_option
 from .output import Outputs, echo_warnings
-from .parsing import parse_scale_grid
+from .parsing import check_execution, parse_scale_grid
 
 __all__ = ["scale_search"]
 
@@ -85,7 +85,8 @@ def _write_plots(
 @click.option("--se", metavar="SCALES", help="Error scales (overrides --scales).")
 @click.option("--method", default="bootstrap", show_default=True, help=f"Structure-detection method: {METHODS_HELP}.")
 @list_methods_option
-@click.option("--alpha", type=float, default=0.05, show_default=True, help="Significance level.")
+@click.option("--alpha", type=click.FloatRange(0, 1, min_open=True, max_open=True), default=0.05, show_default=True,
+              help="Significance level.")
 @click.option("--n-bootstrap", type=click.IntRange(min=1), default=100, show_default=True,
               help="Bootstrap replicates B.")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
@@ -154,8 +155,10 @@ def scale_search(
 
     t0 = time.perf_counter()
     data.check()
-    if jobs == 0 or jobs < -1:
-        raise click.ClickException(f"--jobs must be a positive integer or -1 (all CPUs), got {jobs}")
+    check_execution(jobs, scheduler)
+    check_method(method)
+    if umin > nu:
+        raise click.ClickException(f"--umin {umin} is larger than --nu {nu}: no input lags are left")
     if slice_len is not None and not (math.isfinite(slice_len) and slice_len > 0):
         raise click.ClickException(f"--slice must be a positive number, got {slice_len:g}")
     own = {"su": su, "sz": sz, "se": se}
@@ -169,7 +172,9 @@ def scale_search(
     outputs.file("--model-out", model_out)
     outputs.folder("--plots", plots_dir, PLOT_NAMES if n_models > 1 else PLOT_NAMES[:-1])
     outputs.check()
-    record, val, offset = data.load(ident, fs=fs)
+    loaded = data.load(ident, fs=fs)
+    record, val, offset = loaded
+    data.check_lengths(loaded, max(nu, nz, ne), "the candidates (--nu, --nz, --ne)")
 
     n_cand = 1 + 2 * (record.n_inputs * (nu - umin + 1) + nz + ne) if umin <= nu else 0
     click.echo(f"scale search: {n_models} models of {n_cand} candidates, method {method}, "

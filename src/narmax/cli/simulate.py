@@ -37,7 +37,7 @@ def simulate() -> None:
 @simulate.command("aeroelastic")
 @click.option("--n", "n", type=click.IntRange(min=1), default=20000, show_default=True, help="Samples.")
 @click.option("--snr-db", type=float, default=10.0, show_default=True, help="Output SNR in dB (power ratio).")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of input and noise.")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed of input and noise.")
 @click.option("--fs", type=float, default=20.0, show_default=True, help="Sampling rate in Hz.")
 @click.option("--static-map", type=click.Choice(["linear+tanh", "tanh", "linear"]), default="linear+tanh",
               show_default=True, help="Static input nonlinearity.")
