@@ -177,21 +177,21 @@ def test_non_finite_names_column_and_row(frame: pd.DataFrame, bad: float, kind: 
     df = frame.copy()
     df.loc[17, "z"] = bad
     df.loc[40, "z"] = bad
-    with pytest.raises(DataError, match=rf"column 'z' .*contains {kind}.* at data row 17 .*first of 2"):
+    with pytest.raises(DataError, match=rf"column 'z' .*contains {kind}.* in row 18 \(position 17\) .*first of 2"):
         load_record(df, ["u"], "z")
-    # slicing the bad rows away is allowed; rows are reported in file numbering
+    # slicing the bad rows away is allowed; rows are reported in the numbering of the whole table (from 1)
     assert load_record(df, ["u"], "z", start=41).n_samples == 200 - 41
-    with pytest.raises(DataError, match="data row 40"):
+    with pytest.raises(DataError, match=r"row 41 \(position 40\)"):
         load_record(df, ["u"], "z", start=20)
 
 
 def test_non_numeric_and_empty_cells(tmp_path: Path) -> None:
     path = tmp_path / "d.csv"
     path.write_text("u,z\n1,2\n2,oops\n3,4\n")
-    with pytest.raises(DataError, match=r"column 'z' .*non-numeric value 'oops' at data row 1"):
+    with pytest.raises(DataError, match=r"column 'z' .*non-numeric value 'oops' in row 2 \(line 3 of the file\)"):
         load_record(path, ["u"], "z")
     path.write_text("u,z\n1,2\n2,\n3,4\n")
-    with pytest.raises(DataError, match=r"column 'z' .*NaN.*data row 1"):
+    with pytest.raises(DataError, match=r"column 'z' .*NaN.*in row 2 \(line 3 of the file\)"):
         load_record(path, ["u"], "z")
 
 

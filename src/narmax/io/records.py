@@ -19,7 +19,7 @@ import pandas as pd
 
 from ..data import Record
 from ..errors import DataError, ParameterError
-from .tables import read_table
+from .tables import data_row_line, read_table
 
 __all__ = ["load_record", "load_records", "split_record"]
 
@@ -57,7 +57,21 @@ def _resolve_column(df: pd.DataFrame, name: str | int, source: str) -> Any:
     raise DataError(f"column {str(name)!r} not found in {source}; available columns: {shown}")
 
 
-def _column_values(df: pd.DataFrame, col: Any, source: str, offset: int) -> np.ndarray:
+def _row(df: pd.DataFrame, position: int) -> str:
+    """Data row ``position`` (0-based position in ``df``) in the messages' convention: counted from 1, with the
+    file line for a text file (``row 18, line 19``) and the position for a DataFrame given directly."""
+    row = position + 1
+    line = data_row_line(df, row)
+    if line is not None:
+        return f"row {row} (line {line} of the file)"
+    if df.attrs.get("source"):
+        return f"row {row}"
+    return f"row {row} (position {position})"
+
+
+def _column_values(
+    df: pd.DataFrame, col: Any, source: str, offset: int, table: pd.DataFrame | None = None
+) -> np.ndarray:
     s = df[col]
     if isinstance(s, pd.DataFrame):
         raise DataError(f"column name {str(col)!r} appears more than once in {source}")
@@ -72,7 +86,7 @@ def _column_values(df: pd.DataFrame, col: Any, source: str, offset: int) -> np.n
             i = int(np.argmax(bad))
             raise DataError(
                 f"column {str(col)!r} in {source} has a non-numeric value {s.iloc[i]!r} "
-                f"at data row {offset + i}"
+                f"in {_row(df if table is None else table, offset + i)}"
             )
         values = conv.to_numpy(dtype=float, na_value=np.nan)
     finite = np.isfinite(values)
@@ -81,8 +95,8 @@ def _column_values(df: pd.DataFrame, col: Any, source: str, offset: int) -> np.n
         v = values[i]
         kind = "NaN (missing value)" if np.isnan(v) else ("+inf" if v > 0 else "-inf")
         raise DataError(
-            f"column {str(col)!r} in {source} contains {kind} at data row {offset + i} "
-            f"(0-based, first of {int((~finite).sum())} non-finite values)"
+            f"column {str(col)!r} in {source} contains {kind} in {_row(df if table is None else table, offset + i)} "
+            f"(the first of {int((~finite).sum())} non-finite values)"
         )
     return values
 
@@ -158,7 +172,8 @@ def load_record(
     ------
     DataError
         On a missing/unknown column (the message lists the available ones), a non-numeric or non-finite
-        value (the message names the column and the first bad 0-based data row), a constant input
+        value (the message names the column and the first bad row: rows are counted from 1, the first data row
+        below the header, and the line in a text file is given too), a constant input
         column, a column used twice, too few samples, or an inconsistent sampling rate.
     ParameterError
         If ``decimate``, ``start`` or ``stop`` is not a valid integer.
@@ -189,8 +204,8 @@ def load_record(
     part = df.iloc[rows.start : rows.stop] if rows.step == 1 else df.iloc[list(rows)]
     offset = rows.start
 
-    u = np.column_stack([_column_values(part, c, source, offset) for c in in_cols])
-    z = _column_values(part, out_col, source, offset)
+    u = np.column_stack([_column_values(part, c, source, offset, df) for c in in_cols])
+    z = _column_values(part, out_col, source, offset, df)
     for j, c in enumerate(in_cols):
         col = u[:, j]
         if np.all(col == col[0]):
@@ -206,7 +221,7 @@ def load_record(
         if not (math.isfinite(fs) and fs > 0):
             raise DataError(f"sampling rate must be positive and finite, got {fs}")
     if time is not None:
-        t = _column_values(part, _resolve_column(df, time, source), source, offset)
+        t = _column_values(part, _resolve_column(df, time, source), source, offset, df)
         dt = np.diff(t)
         mean_dt = (t[-1] - t[0]) / (n - 1)
         if not mean_dt > 0 or np.any(dt <= 0):
@@ -215,7 +230,7 @@ def load_record(
             i = int(np.argmax(np.abs(dt - mean_dt)))
             raise DataError(
                 f"time column {str(time)!r} in {source} is not uniformly sampled "
-                f"(step {dt[i]:g} s at data row {offset + i}, mean step {mean_dt:g} s)"
+                f"(step {dt[i]:g} s after {_row(df, offset + i)}, mean step {mean_dt:g} s)"
             )
         fs_t = 1.0 / mean_dt
         if fs is not None and abs(fs_t - fs) > 1e-3 * fs:

@@ -7,9 +7,11 @@ precision, so that :func:`read_table` gives back the same numbers.
 
 from __future__ import annotations
 
+import csv
 import os
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -17,7 +19,8 @@ import pandas as pd
 from ..errors import DataError
 from .atomic import atomic_open
 
-__all__ = ["TEXT_SUFFIXES", "MAT_SUFFIXES", "PARQUET_SUFFIXES", "read_table", "write_table"]
+__all__ = ["TEXT_SUFFIXES", "MAT_SUFFIXES", "PARQUET_SUFFIXES", "read_table", "write_table", "data_row_line",
+           "TextLayout"]
 
 #: File suffixes read as delimited text (comma, semicolon, tab or whitespace separated).
 TEXT_SUFFIXES = (".csv", ".txt", ".tsv", ".dat")
@@ -138,6 +141,9 @@ def _read_text(p: Path) -> pd.DataFrame:
         sep, tokens = r"\s+", first.split()
     header = None if all(_is_number(t, decimal) for t in tokens) else 0
     comment = next(iter(comment_chars)) if len(comment_chars) == 1 else None
+    layout = TextLayout(sep, skip, header == 0, comment)
+    if header == 0:
+        _check_header(p, _fields(first, sep))
     try:
         df = pd.read_csv(
             p,
@@ -150,11 +156,128 @@ def _read_text(p: Path) -> pd.DataFrame:
             encoding="utf-8-sig",
         )
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError, ValueError) as exc:
+        _check_field_counts(p, layout)  # names the row if a row has the wrong number of fields
         msg = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
         raise DataError(f"cannot parse {str(p)!r}: {msg}") from exc
+    if not df.index.equals(pd.RangeIndex(len(df))) or bool(df.isna().to_numpy().any()):
+        _check_field_counts(p, layout)  # short rows (read as NaN) or longer rows (read as an index)
     if header is None:
         df.columns = [f"c{i}" for i in range(df.shape[1])]
+    df.attrs["layout"] = layout
     return df
+
+
+class TextLayout(NamedTuple):
+    """How a text data file was read: enough to find the file line of a data row again."""
+
+    #: Field separator (``","``, ``";"``, ``"\t"`` or ``r"\s+"``).
+    sep: str
+    #: Comment and blank lines before the header or the first data line.
+    skip: int
+    #: Whether the first line read is a header.
+    header: bool
+    #: The comment character, if any.
+    comment: str | None
+
+
+def _fields(line: str, sep: str) -> list[str]:
+    """The fields of one line, as the CSV reader splits them (quotes removed, spaces stripped)."""
+    if sep == r"\s+":
+        return line.split()
+    return [f.strip() for f in next(csv.reader([line], delimiter=sep, skipinitialspace=True), [])]
+
+
+def _check_header(p: Path, names: list[str]) -> None:
+    seen: dict[str, int] = {}
+    for i, name in enumerate(names):
+        if not name:
+            continue  # an unnamed column (e.g. after a trailing separator)
+        if name in seen:
+            raise DataError(
+                f"{str(p)!r} has two columns named {name!r} (columns {seen[name] + 1} and {i + 1}); "
+                "rename one (column names must be unique)"
+            )
+        seen[name] = i
+
+
+def _data_lines(p: Path, layout: TextLayout) -> Iterator[tuple[int, int, int]]:
+    """``(row, line, fields)`` of every data line: rows counted from 1 below the header, lines from 1 in the file."""
+    with open(p, encoding="utf-8-sig", errors="replace", newline="") as f:
+        for _ in range(layout.skip):
+            f.readline()
+        line_no = layout.skip
+        if layout.sep == r"\s+":
+            rows: Iterator[tuple[int, list[str], str]] = (
+                (layout.skip + i + 1, line.split(), line) for i, line in enumerate(f))
+        else:
+            reader = csv.reader(f, delimiter=layout.sep, skipinitialspace=True)
+            rows = ((layout.skip + reader.line_num, fields, ",".join(fields)) for fields in reader)
+        row = 0
+        header_seen = not layout.header
+        for line_no, fields, text in rows:
+            stripped = text.strip()
+            if not stripped or not any(f.strip() for f in fields) and len(fields) <= 1:
+                continue  # a blank line
+            if layout.comment and stripped.startswith(layout.comment):
+                continue
+            if not header_seen:
+                header_seen = True
+                yield 0, line_no, len(fields)
+                continue
+            row += 1
+            yield row, line_no, len(fields)
+
+
+def _check_field_counts(p: Path, layout: TextLayout) -> None:
+    """Refuse the first data row whose number of fields differs from the header's (or the first row's)."""
+    try:
+        _check_counts(p, layout)
+    except csv.Error as exc:
+        raise DataError(f"cannot parse {str(p)!r}: {exc}") from None
+    except OSError as exc:
+        raise DataError(f"cannot read {str(p)!r}: {exc.strerror or exc}") from None
+
+
+def _check_counts(p: Path, layout: TextLayout) -> None:
+    expected: int | None = None
+    for row, line_no, n_fields in _data_lines(p, layout):
+        if expected is None:
+            expected = n_fields
+            what = "the header has" if row == 0 else "the first row has"
+            continue
+        if n_fields != expected:
+            raise DataError(
+                f"row {row} of {str(p)!r} (line {line_no}) has {n_fields} field(s), expected {expected} "
+                f"({what} {expected})"
+            )
+
+
+def data_row_line(df: pd.DataFrame, row: int) -> int | None:
+    """The line in its text file of data row ``row`` (1-based) of a table read by :func:`read_table`.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        A table read from a text file.
+    row : int
+        Data row, counted from 1 (the first row below the header).
+
+    Returns
+    -------
+    int or None
+        The 1-based line number, or None if the table was not read from a text file.
+    """
+    layout = df.attrs.get("layout")
+    source = df.attrs.get("source")
+    if not isinstance(layout, TextLayout) or not source:
+        return None
+    try:
+        for r, line_no, _ in _data_lines(Path(source), layout):
+            if r == row:
+                return line_no
+    except (OSError, csv.Error):
+        return None
+    return None
 
 
 def _read_mat(p: Path) -> pd.DataFrame:
