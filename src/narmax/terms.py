@@ -48,6 +48,9 @@ __all__ = [
     "format_param",
 ]
 
+#: Deepest nesting of basis functions the parser accepts (``tanh[tanh[…]]``).
+MAX_NESTING = 20
+
 _SIGNAL_RE = re.compile(r"^(u[1-9][0-9]*|u|z|e)$")
 
 
@@ -420,6 +423,7 @@ class _Parser:
             self.tokens.append((kind, m.group(kind), m.start(kind)))
             pos = m.end()
         self.i = 0
+        self.depth = 0
 
     def _fail(self, what: str) -> TermSyntaxError:
         where = self.tokens[self.i][2] if self.i < len(self.tokens) else len(self.text)
@@ -460,6 +464,8 @@ class _Parser:
             text = self.take(kind="num")
             if not text.isdigit() or int(text) < 1:
                 raise self._fail("power must be a positive integer")
+            if len(text) > 6:
+                raise self._fail("power is larger than 999999")
             power = int(text)
         return atom, power
 
@@ -478,13 +484,19 @@ class _Parser:
                 text = self.take(kind="num")
                 if not text.isdigit():
                     raise self._fail("lag must be a non-negative integer")
+                if len(text) > 9:
+                    raise self._fail("lag is larger than 999999999")
                 lag = int(text)
             self.take(")")
             return Lagged(name, lag)
         if nxt is not None and nxt[1] == "[":
             get_basis(name)
             self.take("[")
+            self.depth += 1
+            if self.depth > MAX_NESTING:
+                raise self._fail(f"basis functions nested more than {MAX_NESTING} deep")
             inner = self.parse_term()
+            self.depth -= 1
             param = None
             if (t := self.peek()) is not None and t[1] == ",":
                 self.i += 1

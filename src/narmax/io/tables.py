@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import csv
 import os
+import warnings
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import NamedTuple
@@ -117,7 +118,7 @@ def _read_text(p: Path) -> pd.DataFrame:
                         if s:
                             comment_chars.add(s[0])
                     continue
-                lines.append(s)
+                lines.append(line.rstrip("\r\n"))
                 if len(lines) == 2:
                     break
     except OSError as exc:
@@ -127,15 +128,18 @@ def _read_text(p: Path) -> pd.DataFrame:
     first = lines[0]
     decimal = "."
     sep: str
-    if ";" in first:
+    # the separator is the first line's; a one-field first line (a header of one name) does not show it,
+    # so then the next line decides
+    probe = first if any(c in first for c in ";\t,") or len(first.split()) > 1 else lines[-1]
+    if ";" in probe:
         sep = ";"
         tokens = first.split(";")
         data = lines[-1].split(";")  # a data line, to detect a decimal comma
         if any("," in t for t in data) and all(_is_number(t, ",") for t in data):
             decimal = ","
-    elif "\t" in first:
+    elif "\t" in probe:
         sep, tokens = "\t", first.split("\t")
-    elif "," in first:
+    elif "," in probe:
         sep, tokens = ",", first.split(",")
     else:
         sep, tokens = r"\s+", first.split()
@@ -145,22 +149,25 @@ def _read_text(p: Path) -> pd.DataFrame:
     if header == 0:
         _check_header(p, _fields(first, sep))
     try:
-        df = pd.read_csv(
-            p,
-            sep=sep,
-            header=header,
-            skiprows=skip,
-            decimal=decimal,
-            comment=comment,
-            skipinitialspace=True,
-            encoding="utf-8-sig",
-        )
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", pd.errors.ParserWarning)
+            df = pd.read_csv(
+                p,
+                sep=sep,
+                header=header,
+                skiprows=skip,
+                decimal=decimal,
+                comment=comment,
+                skipinitialspace=True,
+                encoding="utf-8-sig",
+                index_col=False,  # never take a first column as the index because the header is shorter
+            )
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError, ValueError) as exc:
         _check_field_counts(p, layout)  # names the row if a row has the wrong number of fields
         msg = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
         raise DataError(f"cannot parse {str(p)!r}: {msg}") from exc
-    if not df.index.equals(pd.RangeIndex(len(df))) or bool(df.isna().to_numpy().any()):
-        _check_field_counts(p, layout)  # short rows (read as NaN) or longer rows (read as an index)
+    if any(issubclass(w.category, pd.errors.ParserWarning) for w in caught) or bool(df.isna().to_numpy().any()):
+        _check_field_counts(p, layout)  # rows cut to the header's length, or short rows (read as NaN)
     if header is None:
         df.columns = [f"c{i}" for i in range(df.shape[1])]
     df.attrs["layout"] = layout
