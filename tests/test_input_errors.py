@@ -181,3 +181,24 @@ def test_no_empty_error_line(monkeypatch, capsys):
     code = main(["candidates", "poly:nu=1,nz=1,ne=0,degree=1"])
     err = capsys.readouterr().err
     assert code == 2 and err.startswith("error: out of memory") and len(err.splitlines()) == 1
+
+
+def test_api_scale_search_refuses_a_too_short_record_before_the_grid():
+    from narmax.studies.scale_search import scale_search
+
+    rng = np.random.default_rng(0)
+    long, short = narmax.Record(rng.normal(size=300), rng.normal(size=300)), narmax.Record(U[:3], Z[:3])
+    with pytest.raises(DataError, match="a validation record has 3 sample"):
+        scale_search(long, short, su="0.5", sz="0.5", se="0.5", method="none", progress=False)
+    with pytest.raises(DataError, match="an identification record has 3 sample"):
+        scale_search(short, long, su="0.5", sz="0.5", se="0.5", method="none", progress=False)
+
+
+def test_as_records_refuses_what_is_not_records():
+    from narmax.data import as_records
+
+    record = narmax.Record(U, Z)
+    assert as_records(iter([record])) == [record]
+    for bad in (1.0, "abc", np.zeros(3), {"u": U}):
+        with pytest.raises(DataError, match="expected a Record, a list of Records or a"):
+            as_records(bad)

@@ -176,9 +176,13 @@ def as_records(data: Record | Sequence[Record] | tuple[np.ndarray, np.ndarray]) 
         return [data]
     if isinstance(data, tuple) and len(data) == 2 and not isinstance(data[0], Record):
         return [Record(data[0], data[1])]
-    if isinstance(data, np.ndarray) or not isinstance(data, Sequence):
-        raise DataError(f"expected a Record, a list of Records or a (u, z) pair, got {type(data).__name__}")
-    records = list(data)
+    expected = f"expected a Record, a list of Records or a (u, z) pair, got {type(data).__name__}"
+    if isinstance(data, np.ndarray | str | bytes | dict):
+        raise DataError(expected)
+    try:
+        records = list(data)
+    except TypeError:
+        raise DataError(expected) from None
     if not records:
         raise DataError("no records given")
     for r in records:

@@ -529,7 +529,7 @@ class Outputs:
         os.unlink(name)
         try:
             os.link(dest, name, follow_symlinks=False)
-        except OSError:
+        except (OSError, NotImplementedError):  # no hard links here (or of symbolic links): a copy
             import shutil
 
             shutil.copy2(dest, name, follow_symlinks=False)

@@ -21,7 +21,7 @@ import numpy as np
 
 from ...candidates import additive_candidates
 from ...data import Record, as_records
-from ...errors import ParameterError, StoreError
+from ...errors import DataError, ParameterError, StoreError
 from ...estimation import check_alpha
 from ...limits import check_design_memory, check_grid_size
 from ...selection import method_names
@@ -172,6 +172,12 @@ def scale_search(
     umin = check_int(umin, "umin")
     if umin > nu:
         raise ParameterError(f"umin ({umin}) must not exceed nu ({nu})")
+    lag = max(nu, nz, ne)
+    for label, records in (("an identification", ident), ("a validation", valid)):
+        short = [r.n_samples for r in records if r.n_samples <= lag]
+        if short:
+            raise DataError(f"{label} record has {short[0]} sample(s); the candidates reach back {lag} samples, so "
+                            f"it needs more than {lag}")
     select = _check_select(select)
     if max_terms is not None:
         max_terms = check_int(max_terms, "max_terms", 1)
