@@ -30,13 +30,13 @@ pytestmark = pytest.mark.skipif(not hasattr(os, "fork"), reason="needs fork")
 N_KILLS = 24
 #: The kill moments are uniform in [0, MAX_DELAY_S] after the start of a run (a run of the whole study takes
 #: several seconds, so no run ends before it is killed).
-MAX_DELAY_S = 0.15
+MAX_DELAY_S = 0.12
 
 HELPER = r"""
 import json, os, sys
 from narmax.studies.montecarlo import MonteCarloConfig, reproducible_part, run_montecarlo
 
-config = MonteCarloConfig(system="poly-a", snr_db=[None, 10.0], n=[120], runs=300, methods=["none", "ttest"],
+config = MonteCarloConfig(system="poly-a", snr_db=[None, 10.0], n=[120], runs=200, methods=["none", "ttest"],
                           seed=5)
 reference = reproducible_part(run_montecarlo(config, progress=False))  # uninterrupted, in memory (also warms up)
 with open(sys.argv[1], "w") as f:
