@@ -148,6 +148,7 @@ def bad_command_lines(tmp, data):
         ([*search, "--scheduler", "local:0"], "--scheduler 'local:0'"),
         (["demo", "--method", "guess", "--n", "300", "--out", tmp / "demo"], "--method 'guess'"),
         (["demo", "--snr-db", "inf", "--out", tmp / "demo"], "--snr-db must be finite"),
+        (["demo", "--n", "1000000000", "--out", tmp / "demo"], "would need 201.2 GiB"),
         (["simulate", "aeroelastic", "--n", "300", "--out", tmp / "s.csv", "--validation-out", tmp / "v.csv"],
          "--validation-out needs --scenario flight-test"),
         (["simulate", "aeroelastic", "--scenario", "flight-test", "--out", tmp / "s.csv", "--validation-out",

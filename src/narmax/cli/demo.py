@@ -9,6 +9,7 @@ import math
 
 import click
 
+from .limits import limit_options
 from .methods import METHODS_HELP, check_method, list_methods_option
 from .output import Outputs, echo_warnings
 
@@ -25,14 +26,18 @@ __all__ = ["demo"]
 @list_methods_option
 @click.option("--n-bootstrap", type=click.IntRange(min=1), default=100, show_default=True)
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Also write the result JSON here.")
+@limit_options("max_memory")
 def demo(out_dir: str, n: int, snr_db: float, seed: int, method: str, n_bootstrap: int, json_path: str | None) -> None:
     """The main job: simulate the aeroelastic system, detect its structure, compare with the truth."""
+    from ..candidates import count_spec
     from ..io import to_jsonable
+    from ..limits import check_design
     from ..studies.demo import FIGURES, PAPER_CANDIDATES, run_demo
 
     if not math.isfinite(snr_db):
         raise click.ClickException(f"--snr-db must be finite, got {snr_db}")
     check_method(method)
+    check_design(n, count_spec(PAPER_CANDIDATES), f"candidate spec {PAPER_CANDIDATES!r}")
     outputs = Outputs()
     outputs.folder("--out", out_dir, ("demo.json", *FIGURES))
     outputs.file("--json", json_path)
