@@ -3,11 +3,15 @@ random moments, over and over; after every kill the SQLite file passes ``PRAGMA 
 result it had, and the study resumed to the end gives the summary of an uninterrupted run.
 
 The study runs in processes forked from one helper process that has imported narmax and compiled the kernels
-once, so a kill point costs milliseconds, not an interpreter start.  Kill moments are drawn from a fixed seed.
+once, so a kill point costs milliseconds, not an interpreter start.  Each kill comes a random number of stored
+results (0 to 4) and then a random few milliseconds after the start of a run — so kills land while a
+realization is computed, while its result is written and synced, and while the store is opened or created —
+drawn from a fixed seed.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import queue
@@ -28,15 +32,16 @@ pytestmark = pytest.mark.skipif(not hasattr(os, "fork"), reason="needs fork")
 
 #: Kill points (the issue asks for at least 20).
 N_KILLS = 24
-#: The kill moments are uniform in [0, MAX_DELAY_S] after the start of a run (a run of the whole study takes
-#: several seconds, so no run ends before it is killed).
-MAX_DELAY_S = 0.12
+#: After the start of a run, wait for 0 … MAX_NEW new results, then 0 … MAX_DELAY_S seconds, then kill: at most
+#: about N_KILLS x 6 of the study's 200 realizations are done before it is resumed, however fast the machine.
+MAX_NEW = 4
+MAX_DELAY_S = 0.015
 
 HELPER = r"""
 import json, os, sys
 from narmax.studies.montecarlo import MonteCarloConfig, reproducible_part, run_montecarlo
 
-config = MonteCarloConfig(system="poly-a", snr_db=[None, 10.0], n=[120], runs=200, methods=["none", "ttest"],
+config = MonteCarloConfig(system="poly-a", snr_db=[None, 10.0], n=[120], runs=100, methods=["none", "ttest"],
                           seed=5)
 reference = reproducible_part(run_montecarlo(config, progress=False))  # uninterrupted, in memory (also warms up)
 with open(sys.argv[1], "w") as f:
@@ -100,11 +105,20 @@ class Helper:
         self.proc.wait(timeout=30)
 
 
+def count(path: Path) -> int:
+    """Results in the store now (read while the study writes it)."""
+    try:
+        with contextlib.closing(sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=30)) as conn:
+            return int(conn.execute("SELECT COUNT(*) FROM results").fetchone()[0])
+    except sqlite3.Error:  # not created yet
+        return 0
+
+
 def stored(path: Path) -> int:
     """Check the file as SQLite sees it after the kill, and count its results."""
     if not path.exists():
         return 0
-    with sqlite3.connect(path, timeout=30) as conn:
+    with contextlib.closing(sqlite3.connect(path, timeout=30)) as conn:
         assert conn.execute("PRAGMA integrity_check").fetchall() == [("ok",)]
         tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type='table'")}
         if "results" not in tables:
@@ -124,8 +138,13 @@ def test_kill_9_at_random_points_never_damages_the_store(tmp_path):
         counts = [0]
         kills = 0
         for _ in range(N_KILLS):
+            target = counts[-1] + int(rng.integers(0, MAX_NEW + 1))
+            delay = rng.uniform(0.0, MAX_DELAY_S)
             pid = helper.start_run(store, summary)
-            time.sleep(rng.uniform(0.0, MAX_DELAY_S))
+            deadline = time.monotonic() + 120
+            while count(store) < target and time.monotonic() < deadline:
+                time.sleep(0.002)
+            time.sleep(delay)
             os.kill(pid, signal.SIGKILL)  # the real thing: no handler runs, nothing is flushed
             signalled, _ = helper.expect("status")
             helper.child = None
@@ -135,7 +154,7 @@ def test_kill_9_at_random_points_never_damages_the_store(tmp_path):
             assert counts[-1] >= counts[-2]  # no committed result is ever lost
         assert kills >= 20 and 0 < counts[-1] < n_tasks and not summary.exists()
         helper.start_run(store, summary)  # resume to the end
-        signalled, exit_status = helper.expect("status")
+        signalled, exit_status = helper.expect("status", timeout=600)
         helper.child = None
         assert (signalled, exit_status) == ("0", "0")
         assert stored(store) == n_tasks
