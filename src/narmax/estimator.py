@@ -9,10 +9,11 @@ from typing import Any
 
 import numpy as np
 
-from .candidates import CandidateSet, parse_spec
-from .data import Record, as_records
+from .candidates import CandidateSet, count_spec, parse_spec
+from .data import Record, as_records, as_signal
 from .errors import DataError, ParameterError
 from .estimation import check_alpha, check_initial
+from .limits import check_design
 from .metrics import vaf
 from .model import NarmaxModel
 from .regressors import Design
@@ -193,9 +194,11 @@ class NarmaxRegressor:
     @staticmethod
     def _records(X, y) -> list[Record]:
         if y is None:
+            if not isinstance(X, Record | list | tuple):
+                raise DataError("the output y is missing: call fit(u, z) with the measured output, or fit(records)")
             return as_records(X)
-        u = np.asarray(X, dtype=float)
-        z = np.asarray(y, dtype=float)
+        u = as_signal(X, "input")
+        z = as_signal(y, "output")
         if u.ndim == 1:
             u = u[:, None]
         if u.shape[0] != z.shape[0]:
@@ -219,7 +222,9 @@ class NarmaxRegressor:
         """
         t0 = time.perf_counter()
         records = self._records(X, y)
+        _check_design_size(self.candidates, records)
         cset = self._validate(records[0].n_inputs)
+        _check_lengths(records, cset.max_lag())
         u0, z0 = operating_point(records, self.operating_point)
         user_records = records
         if np.any(u0 != 0.0) or z0 != 0.0:
@@ -314,7 +319,7 @@ class NarmaxRegressor:
         if y is None and not isinstance(X, Record | list):
             if mode == "one_step":
                 raise ParameterError("one-step prediction needs the measured output y")
-            u = np.asarray(X, dtype=float)
+            u = as_signal(X, "input")
             y = np.full(u.shape[0], model.output_offset)
             initial = "measured"
         records = self._records(X, y)
@@ -412,6 +417,26 @@ def fit_result_dict(
     if validation is not None:
         out["validation_fit"] = model.fit_metrics(validation, initial=initial)
     return out
+
+
+def _check_design_size(candidates: Any, records: list[Record]) -> None:
+    """Refuse, before the candidate set is generated, a regressor matrix above the memory limit."""
+    if isinstance(candidates, str):
+        count, what = count_spec(candidates, records[0].n_inputs, check=False), f"candidate spec {candidates!r}"
+    elif isinstance(candidates, CandidateSet | list | tuple):
+        count, what = len(candidates), "the candidate set"
+    else:
+        return  # _validate reports it
+    check_design(sum(r.n_samples for r in records), count, what)
+
+
+def _check_lengths(records: list[Record], max_lag: int) -> None:
+    """Refuse records not longer than the lags of the candidate set (numbered from 1)."""
+    for i, r in enumerate(records):
+        if r.n_samples <= max_lag:
+            which = "the data" if len(records) == 1 else f"record {i + 1} of {len(records)}"
+            raise DataError(f"{which} has {r.n_samples} sample(s); the candidate set reaches back {max_lag} samples, "
+                            f"so it needs more than {max_lag}")
 
 
 def _term_statistics(sel: SelectionResult) -> dict[str, np.ndarray]:

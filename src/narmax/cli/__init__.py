@@ -1,8 +1,10 @@
 """The ``narmax`` command line (contract §3).
 
 Every command exits 0 on success and, on bad input, prints one line ``error: …`` to stderr and
-exits 2 — never a traceback.  Output files are written atomically, so a failed command leaves none
-behind.  :func:`main` is the one place that turns errors into those messages and exit codes.
+exits 2 — never a traceback.  Every command declares its output files to one
+:class:`narmax.cli.output.Outputs`, which checks them all before the work starts and writes them as a set
+(all replaced, or none); see that module for how a command uses it.  :func:`main` is the one place that
+turns errors into those messages and exit codes.
 
 Each command lives in its own module (``narmax.cli.fit`` for ``narmax fit``, …) and is imported
 only when it is invoked; ``narmax --help`` lists the commands from the table below without
@@ -11,14 +13,19 @@ importing them, so it starts without SciPy, pandas, matplotlib or numba.
 
 from __future__ import annotations
 
+import contextlib
 import importlib
+import signal
+import threading
+from collections.abc import Iterator
+from typing import Any
 
 import click
 
 from .._version import __version__
 from ..errors import NarmaxError
 
-__all__ = ["main", "cli", "COMMANDS", "LazyGroup"]
+__all__ = ["main", "cli", "COMMANDS", "LazyGroup", "Terminated"]
 
 #: Command name -> (module, attribute, one-line help shown by ``narmax --help``).  The one-line help
 #: is the first sentence of the command's docstring (a test keeps the two equal).
@@ -69,6 +76,13 @@ class LazyGroup(click.Group):
         self.add_command(command, cmd_name)
         return command
 
+    def invoke(self, ctx: click.Context) -> Any:
+        """Run the command; an interruption leaves it as :class:`_Stopped` (click would print a blank line)."""
+        try:
+            return super().invoke(ctx)
+        except KeyboardInterrupt as exc:
+            raise _Stopped() from exc
+
     def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
         """The ``Commands:`` section of the help, from the table's short help texts (nothing is imported)."""
         names = self.list_commands(ctx)
@@ -92,6 +106,48 @@ def cli() -> None:
     """NARMAX identification with structure detection (bootstrap, t-test, stepwise, FROLS)."""
 
 
+class _Stopped(BaseException):
+    """A command was interrupted (Ctrl-C or SIGTERM); passes click, which would turn it into Abort."""
+
+
+class Terminated(KeyboardInterrupt):
+    """Raised in the main thread on ``SIGTERM`` while :func:`main` runs: the same clean stop as Ctrl-C."""
+
+
+_TERMINATED = threading.Event()  # set by the handler: libraries may re-raise a plain KeyboardInterrupt
+
+
+def _terminate(signum: int, frame: object) -> None:
+    _TERMINATED.set()
+    raise Terminated()
+
+
+@contextlib.contextmanager
+def _sigterm_interrupts() -> Iterator[None]:
+    """Turn ``SIGTERM`` into :class:`Terminated` (so worker processes are stopped as on Ctrl-C)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    _TERMINATED.clear()
+    previous = signal.signal(signal.SIGTERM, _terminate)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _message(exc: BaseException) -> str:
+    """The text of an error for the ``error:`` line; never empty."""
+    if isinstance(exc, MemoryError):
+        detail = str(exc).strip()
+        return "out of memory" + (f" ({detail})" if detail else "") + "; ask for less (see docs/interface.md, limits)"
+    if isinstance(exc, OSError) and exc.strerror:
+        where = f" {exc.filename!r}" if exc.filename else ""
+        return f"{exc.strerror}{where}"
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the command line and return its exit status.
 
@@ -103,25 +159,25 @@ def main(argv: list[str] | None = None) -> int:
     Returns
     -------
     int
-        0 on success, 2 on bad input (after one line ``error: …`` on stderr), 130 when interrupted.
+        0 on success; 2 on bad input, a failed computation or a file that cannot be written (after one line
+        ``error: …`` on stderr); 130 when interrupted (Ctrl-C), 143 when terminated (``SIGTERM``).
     """
     try:
-        cli.main(args=argv, prog_name="narmax", standalone_mode=False)
+        with _sigterm_interrupts():
+            cli.main(args=argv, prog_name="narmax", standalone_mode=False)
     except click.exceptions.Exit as exc:
         return int(exc.exit_code)
     except click.ClickException as exc:
-        click.echo(f"error: {exc.format_message()}", err=True)
+        click.echo(f"error: {exc.format_message() or type(exc).__name__}", err=True)
         return 2
-    except click.exceptions.Abort:
-        click.echo("error: interrupted", err=True)
+    except (click.exceptions.Abort, KeyboardInterrupt, _Stopped):
+        kept = "no output file was written; a --out store keeps the finished work"
+        if _TERMINATED.is_set():
+            click.echo(f"error: terminated by SIGTERM ({kept})", err=True)
+            return 143
+        click.echo(f"error: interrupted ({kept})", err=True)
         return 130
-    except KeyboardInterrupt:
-        click.echo("error: interrupted (finished work is kept in the store)", err=True)
-        return 130
-    except NarmaxError as exc:
-        click.echo(f"error: {exc}", err=True)
-        return 2
-    except (OSError, MemoryError) as exc:
-        click.echo(f"error: {exc}", err=True)
+    except (NarmaxError, OSError, MemoryError) as exc:
+        click.echo(f"error: {_message(exc)}", err=True)
         return 2
     return 0

@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import time
 import warnings
+from typing import Any
 
 import click
 
 from .data_options import DataOptions, data_options
-from .methods import METHODS_HELP, list_methods_option
-from .output import echo_warnings, write_json
+from .limits import limit_options
+from .methods import METHODS_HELP, check_method, list_methods_option
+from .output import Outputs, echo_warnings
 
 __all__ = ["fit", "fit_line"]
 
@@ -30,9 +32,11 @@ def fit_line(fit: dict) -> str:
               help="Candidate-set spec.")
 @click.option("--method", default="bootstrap", show_default=True, help=f"Structure-detection method: {METHODS_HELP}.")
 @list_methods_option
-@click.option("--alpha", type=float, default=0.05, show_default=True, help="Significance level.")
-@click.option("--n-bootstrap", type=int, default=100, show_default=True, help="Bootstrap replicates B.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of every random draw.")
+@click.option("--alpha", type=click.FloatRange(0, 1, min_open=True, max_open=True), default=0.05, show_default=True,
+              help="Significance level.")
+@click.option("--n-bootstrap", type=click.IntRange(min=1), default=100, show_default=True,
+              help="Bootstrap replicates B.")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed of every random draw.")
 @click.option("--max-iter", type=click.IntRange(min=1), default=50, show_default=True, help="ELS iteration limit.")
 @click.option("--estimator", type=click.Choice(["auto", "els", "pem", "simulation"]), default="auto",
               show_default=True,
@@ -44,6 +48,7 @@ def fit_line(fit: dict) -> str:
                    "mean every signal, none no signal. The model reports them and works in the data's units.")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the result JSON here.")
 @click.option("--model-out", type=click.Path(dir_okay=False), help="Write the model JSON (load with NarmaxModel.load).")
+@limit_options("max_candidates", "max_memory")
 def fit(path: str, data: DataOptions, spec: str, method: str, alpha: float, n_bootstrap: int, seed: int,
         max_iter: int, estimator: str, operating_point: str, json_path: str | None, model_out: str | None) -> None:
     """Structure detection (or, with --method none, estimation of the whole candidate set) on DATA.
@@ -53,9 +58,18 @@ def fit(path: str, data: DataOptions, spec: str, method: str, alpha: float, n_bo
     from ..estimator import NarmaxRegressor, fit_result_dict
 
     t0 = time.perf_counter()
-    record, val_rec, _ = data.load(path)
+    outputs = Outputs(inputs={"DATA": path, "--validation": data.validation})
+    outputs.file("--json", json_path)
+    outputs.file("--model-out", model_out)
+    data.check()
+    check_method(method)
+    outputs.check()
+    loaded = data.load(path)
+    record, val_rec = loaded.identification, loaded.validation
+    cset = _candidate_set(spec, record)
+    data.check_lengths(loaded, cset.max_lag(), "the candidates")
     val = None if val_rec is None else [val_rec]
-    est = NarmaxRegressor(candidates=spec, method=method, alpha=alpha, n_bootstrap=n_bootstrap, seed=seed,
+    est = NarmaxRegressor(candidates=cset, method=method, alpha=alpha, n_bootstrap=n_bootstrap, seed=seed,
                           max_iter=max_iter, method_options={"estimator": estimator}, operating_point=operating_point)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -71,6 +85,15 @@ def fit(path: str, data: DataOptions, spec: str, method: str, alpha: float, n_bo
     click.echo(f"identification: {fit_line(result['fit'])}")
     if val is not None:
         click.echo(f"validation:     {fit_line(result['validation_fit'])}")
-    write_json(json_path, result)
-    if model_out:
-        est.model_.save(model_out)
+    with outputs:
+        outputs.json("--json", result)
+        outputs.text("--model-out", est.model_.to_json(indent=2))
+
+
+def _candidate_set(spec: str, record: Any) -> Any:
+    """The candidate set of ``spec``, refused by the size limits before it is generated."""
+    from ..candidates import count_spec, parse_spec
+    from ..limits import check_design
+
+    check_design(record.n_samples, count_spec(spec, record.n_inputs, check=False), f"candidate spec {spec!r}")
+    return parse_spec(spec, record.n_inputs)

@@ -7,46 +7,20 @@ the 27-term additive tanh candidate set.  The study is :mod:`narmax.studies.mont
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import click
 
-from ..errors import NarmaxError
+from .limits import limit_options
 from .methods import METHODS_HELP, list_methods_option
-from .output import write_json
-from .parsing import parse_int_grid, parse_list, parse_method_options, parse_snr_grid
+from .output import Outputs, figure_suffixes
+from .parsing import check_execution, parse_int_grid, parse_list, parse_method_options, parse_snr_grid
 
 __all__ = ["montecarlo"]
 
 #: The default of --methods, :data:`narmax.studies.montecarlo.DEFAULT_METHODS` (written out so that
 #: ``narmax montecarlo --help`` does not import the study; a test keeps the two equal).
 DEFAULT_METHODS_TEXT = "bootstrap,ttest,stepwise"
-
-
-def _check_output(path: str | None, option: str) -> None:
-    """Fail before the study runs if an output file could not be written."""
-    if not path:
-        return
-    p = Path(path)
-    directory = p.parent if str(p.parent) else Path(".")
-    if p.is_dir():
-        raise click.ClickException(f"{option} {path!r} is a directory")
-    if not directory.is_dir():
-        raise click.ClickException(f"{option} {path!r}: directory {str(directory)!r} does not exist")
-    if not os.access(directory, os.W_OK):
-        raise click.ClickException(f"{option} {path!r}: directory {str(directory)!r} is not writable")
-
-
-def _check_figure_format(path: str) -> None:
-    from matplotlib.backend_bases import FigureCanvasBase
-
-    suffix = Path(path).suffix.lower().lstrip(".")
-    formats = FigureCanvasBase.get_supported_filetypes()
-    if suffix not in formats:
-        raise click.ClickException(
-            f"--plot {path!r}: unknown figure format {suffix!r} (use one of {', '.join(sorted(formats))})"
-        )
 
 
 @click.command(name="montecarlo", context_settings={"help_option_names": ["-h", "--help"]})
@@ -68,17 +42,20 @@ def _check_figure_format(path: str) -> None:
               help="Option of one method (repeatable; METHOD 'all' = every method), e.g. ttest:correction=none.")
 @click.option("--levels", type=click.Choice(["paper", "library"]), default="paper", show_default=True,
               help="paper: every term tested at --alpha (Sec. VI); library: the methods' defaults (Bonferroni).")
-@click.option("--alpha", type=float, default=0.05, show_default=True, help="Significance level (0.05 = 95 %).")
-@click.option("--n-bootstrap", type=int, default=100, show_default=True, help="Bootstrap replicates B.")
+@click.option("--alpha", type=click.FloatRange(0, 1, min_open=True, max_open=True), default=0.05, show_default=True,
+              help="Significance level (0.05 = 95 %).")
+@click.option("--n-bootstrap", type=click.IntRange(min=1), default=100, show_default=True,
+              help="Bootstrap replicates B.")
 @click.option("--candidates", "spec", default=None,
               help="Candidate-set spec.  [default: the system's; aeroelastic additive:nu=4,nz=4,ne=4,basis=tanh]")
-@click.option("--seed", type=int, default=0, show_default=True, help="Study seed (SeedSequence entropy).")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Study seed (SeedSequence entropy).")
 @click.option("--jobs", type=int, default=1, show_default=True,
               help="Worker processes (joblib); -1 = one per CPU.  With --scheduler local: Dask workers.")
 @click.option("--scheduler", default=None,
               help="Dask distributed: 'local', 'local:N' (LocalCluster), tcp://HOST:PORT or a scheduler JSON file.")
-@click.option("--connect-timeout", type=float, default=8.0, show_default=True,
-              help="Seconds to wait for a remote Dask scheduler.")
+@click.option("--connect-timeout", type=click.FloatRange(min=0, min_open=True, max=3600), default=8.0,
+              show_default=True, help="Seconds to wait for a remote Dask scheduler.")
 @click.option("--out", "store_path", type=click.Path(dir_okay=False), default=None,
               help="Result store (SQLite); every finished realization is committed; rerun to resume.")
 @click.option("--max-tasks", type=click.IntRange(min=0), default=None,
@@ -89,6 +66,7 @@ def _check_figure_format(path: str) -> None:
               help="Write the per-term selection frequencies (CSV) here.")
 @click.option("--plot", "plot_path", type=click.Path(dir_okay=False), help="Write the Fig. 3-style figure here.")
 @click.option("--progress/--no-progress", default=True, show_default=True, help="Progress bar (on a terminal).")
+@limit_options("max_candidates", "max_memory", "max_grid")
 def montecarlo(system, snr_text, n_text, runs, methods_text, method_option, levels, alpha, n_bootstrap, spec, seed,
                jobs, scheduler, connect_timeout, store_path, max_tasks, json_path, csv_path, terms_csv_path,
                plot_path, progress) -> None:
@@ -98,7 +76,6 @@ def montecarlo(system, snr_text, n_text, runs, methods_text, method_option, leve
     --out, each finished realization is stored at once; rerunning the same command resumes, and a store of
     another configuration is refused.
     """
-    from ..io import atomic_write_text
     from ..studies.montecarlo import (
         MonteCarloConfig,
         format_table,
@@ -108,11 +85,14 @@ def montecarlo(system, snr_text, n_text, runs, methods_text, method_option, leve
         run_montecarlo,
     )
 
-    for path, option in ((json_path, "--json"), (csv_path, "--csv"), (terms_csv_path, "--terms-csv"),
-                         (plot_path, "--plot")):
-        _check_output(path, option)
-    if plot_path:
-        _check_figure_format(plot_path)
+    outputs = Outputs()
+    outputs.store("--out", store_path)
+    outputs.file("--json", json_path)
+    outputs.file("--csv", csv_path)
+    outputs.file("--terms-csv", terms_csv_path)
+    outputs.file("--plot", plot_path, suffixes=figure_suffixes() if plot_path else None)
+    check_execution(jobs, scheduler)
+    outputs.check()
     snr = parse_snr_grid(snr_text) if snr_text is not None else None
     ns = parse_int_grid(n_text) if n_text is not None else None
     methods = parse_list(DEFAULT_METHODS_TEXT if methods_text is None else methods_text, "--methods")
@@ -122,6 +102,14 @@ def montecarlo(system, snr_text, n_text, runs, methods_text, method_option, leve
     config = MonteCarloConfig(system=system, snr_db=snr, n=ns, runs=runs, methods=methods, alpha=alpha,
                               n_bootstrap=n_bootstrap, candidates=spec, seed=seed, method_options=options or None,
                               levels=levels)
+    if method_option:
+        _check_method_options(config)
+    if store_path is not None and max_tasks != 0 and Path(store_path).exists():
+        from ..studies.montecarlo import STUDY_KIND
+        from ..studies.store import ResultStore
+
+        with ResultStore(store_path, config.store_identity(), STUDY_KIND):  # another study's store: refused now
+            pass
     if store_path is None:
         click.echo("note: no --out store; an interruption loses every finished realization", err=True)
     click.echo(
@@ -139,15 +127,19 @@ def montecarlo(system, snr_text, n_text, runs, methods_text, method_option, leve
         f"peak worker memory {t['max_peak_rss_mb']:.0f} MB" + (f"; store {store_path}" if store_path else ""),
         err=True,
     )
-    try:
-        write_json(json_path, summary)
-        if csv_path:
-            atomic_write_text(csv_path, rates_csv(summary))
-        if terms_csv_path:
-            atomic_write_text(terms_csv_path, frequencies_csv(summary))
+    with outputs:
+        outputs.json("--json", summary)
+        outputs.text("--csv", rates_csv(summary))
+        outputs.text("--terms-csv", frequencies_csv(summary))
         if plot_path:
-            plot_rates(summary, plot_path)
-    except NarmaxError:
-        raise
-    except (OSError, ValueError) as exc:  # e.g. an unknown figure format
-        raise click.ClickException(f"cannot write the outputs: {exc}") from None
+            plot_rates(summary, outputs.stage("--plot"))
+
+
+def _check_method_options(config) -> None:
+    """Try the given method options on one tiny realization, so that a bad option is refused before the study."""
+    from dataclasses import replace
+
+    from ..studies.montecarlo import realization_task
+
+    short = replace(config, snr_db=config.snr_db[:1], n=(min(config.n),), runs=1, n_bootstrap=2)
+    realization_task(short.tasks()[0][1])  # raises ParameterError for an unknown or malformed option
