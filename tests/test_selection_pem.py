@@ -204,3 +204,30 @@ def test_method_none_hands_over_to_prediction_error_where_els_fails(aero):
     assert plain.fit.estimator == "els" and plain.info.estimator == "els" and not plain.fit.converged
     with pytest.raises(ParameterError, match="option 'estimator' of method 'none'"):
         select_structure(design, method="none", estimator="newton")
+
+
+def test_pem_fit_leaves_a_start_whose_gradient_filter_is_unstable():
+    """Small signals: e(n-1) and tanh[e(n-1)] nearly cancel, so the errors stay bounded while the
+    gradient filter (which leaves the basis of e out) has its pole at -5: the fit starts quiet."""
+    from narmax import Record
+
+    rng = np.random.default_rng(0)
+    n = 3000
+    u = 0.05 * rng.standard_normal(n)
+    z = np.zeros(n)
+    w = 0.005 * rng.standard_normal(n)
+    for i in range(1, n):
+        z[i] = 0.5 * z[i - 1] + u[i - 1] + w[i] + 0.4 * w[i - 1]
+    design = Design([parse_spec(f"terms:{t}").terms[0] for t in ("z(n-1)", "u(n-1)", "e(n-1)", "tanh[e(n-1)]")],
+                    Record(u, z))
+    fitter = SubsetFitter(design, estimator="pem")
+    cols = np.arange(4)
+    theta0 = np.array([0.5, 1.0, 5.0, -4.6])
+    errors = _ErrorRecursion(design, cols, None)
+    quiet = theta0.copy()
+    quiet[2:] = 0.0
+    assert errors(theta0)[1] < errors(quiet)[1]  # the start fits better than the quiet one
+    assert not np.all(np.isfinite(_gradient_matrix(design, cols, theta0, errors(theta0)[0])[0]))
+    fit = pem_fit(fitter, cols, theta0)
+    assert np.all(np.isfinite(fit.theta))
+    np.testing.assert_allclose(fit.theta[:2], [0.5, 1.0], atol=0.05)

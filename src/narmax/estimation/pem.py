@@ -469,6 +469,11 @@ def pem_fit(
     it = 0
     psi = _regressor_buffer(design, cols)
     g, lags, a = _gradient_matrix(design, cols, theta, eps, keep, psi)
+    if not np.all(np.isfinite(g)) and noise.any() and theta is not quiet:
+        # the error filter 1/C of the start is unstable (its energy can still be finite on a short
+        # record): the quiet start has no error feedback, so its gradient is Ψ itself
+        theta, eps, v = quiet, eps_q, v_q
+        g, lags, a = _gradient_matrix(design, cols, theta, eps, keep, psi)
     s, r = _scaled_cholesky(g, names)
     for it in range(1, max_iter + 1):  # noqa: B007 - reported after the loop
         rhs = (g.T @ eps) / s
