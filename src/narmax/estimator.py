@@ -414,6 +414,13 @@ def fit_result_dict(
         "selection_info": {k: v for k, v in sel.info.to_dict().items() if _jsonable(v)},
         "elapsed_s": float(est.elapsed_s_ if elapsed_s is None else elapsed_s),
     }
+    if sel.replicates is not None:
+        # the bootstrap estimates of the kept terms (one list of B values per term, null for a failed replicate)
+        out["bootstrap_replicates"] = {
+            "terms": model.term_names,
+            "estimator": sel.info.details.get("one_step_estimator", sel.fit.estimator),
+            "values": [[None if not np.isfinite(x) else float(x) for x in row] for row in np.asarray(sel.replicates)],
+        }
     if validation is not None:
         out["validation_fit"] = model.fit_metrics(validation, initial=initial)
     return out

@@ -383,6 +383,51 @@ class NarmaxModel:
         return correlation_tests(errors[ok], u[ok], max_lag=max_lag)
 
     # ------------------------------------------------------------------ reports
+    def _repr_html_(self) -> str:
+        """Notebook display: the equation (Eq. 23 and numeric) and the coefficient table."""
+        from .display import model_html
+
+        return model_html(self)
+
+    def plot_validation(self, data, *, mode: str = "free_run", initial: str = "estimate",
+                        title: str | None = None) -> Any:
+        """The model's output over the measured output of ``data``, one panel per record.
+
+        Parameters
+        ----------
+        data : Record, list of Record, or (u, z)
+            Records with measured outputs.
+        mode : {"free_run", "one_step"}, default "free_run"
+            Free-run simulation or one-step prediction.
+        initial : {"measured", "estimate"}, default "estimate"
+            Initial state of the free run (see :meth:`simulate`).
+        title : str, optional
+            Figure title.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+            The figure, with the labelled percent fits (VAF, NRMSE fit) of each record in its panel title.
+        """
+        from .figures import prediction_figure
+        from .metrics import nrmse_fit, vaf
+
+        if mode not in ("free_run", "one_step"):
+            raise NarmaxError(f"mode must be 'free_run' or 'one_step'; got {mode!r}")
+        records = as_records(data)
+        panels = []
+        for i, r in enumerate(records):
+            pred = self.evaluate(r, initial=initial)
+            zhat = pred.free_run if mode == "free_run" else pred.one_step
+            t = np.arange(r.n_samples, dtype=float)
+            xlabel = "sample"
+            if r.fs:
+                t, xlabel = t / float(r.fs), "time (s)"
+            label = f"record {i + 1}" if len(records) > 1 else ""
+            panels.append({"t": t, "measured": r.z, "predicted": zhat, "label": label, "xlabel": xlabel,
+                           "fit": {"vaf": vaf(r.z, zhat), "nrmse_fit": nrmse_fit(r.z, zhat)}})
+        return prediction_figure(panels, kind=mode, title=title, ylabel=self.output_column)
+
     def summary_frame(self) -> pd.DataFrame:
         """Coefficient table, one row per term.
 

@@ -43,13 +43,6 @@ _MEASURED = {"color": "0.25", "lw": 0.8}
 _PREDICTED = {"color": "tab:red", "lw": 0.9}
 _INPUT = {"color": "tab:blue", "lw": 0.7}
 
-_TEST_TITLES = {
-    "phi_ee": r"$\phi_{\varepsilon\varepsilon}(\tau)$",
-    "phi_ue": r"$\phi_{u\varepsilon}(\tau)$",
-    "phi_u2e": r"$\phi_{u^{2\prime}\varepsilon}(\tau)$",
-    "phi_u2e2": r"$\phi_{u^{2\prime}\varepsilon^{2}}(\tau)$",
-    "phi_e_eu": r"$\phi_{\varepsilon(\varepsilon u)}(\tau)$",
-}
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -459,39 +452,9 @@ def plot_residual_tests(
     Path
         ``path``.
     """
-    tests = list(tests)
-    if not tests:
-        raise ParameterError("no correlation tests to plot")
-    n = len(tests)
-    cols = min(3, n)
-    rows = math.ceil(n / cols)
-    fig = _figure(4.0 * cols, 2.9 * rows)
-    axes = np.atleast_1d(fig.subplots(rows, cols)).ravel()
-    for ax, test in zip(axes, tests, strict=False):
-        lags = np.asarray(test.lags)
-        vals = np.asarray(test.values, dtype=float)
-        shown = vals.copy()
-        if getattr(test, "ignore_zero_lag", False):
-            shown[lags == 0] = np.nan  # φ_εε(0) = 1 by definition
-        ax.vlines(lags, 0, np.nan_to_num(shown), color="tab:blue", lw=1.2)
-        ax.plot(lags, shown, "o", ms=2.5, color="tab:blue")
-        ax.axhspan(-test.band, test.band, color="tab:orange", alpha=0.18, lw=0)
-        ax.axhline(test.band, color="tab:orange", lw=0.9, ls="--")
-        ax.axhline(-test.band, color="tab:orange", lw=0.9, ls="--")
-        ax.axhline(0, color="0.3", lw=0.6)
-        verdict = "pass" if test.passed else "fail"
-        ax.set_title(
-            f"{_TEST_TITLES.get(test.name, test.name)}: {verdict} ({100 * test.fraction_outside:.0f} % outside)",
-            fontsize="medium",
-        )
-        limit = max(1.2 * float(np.nanmax(np.abs(shown))) if np.isfinite(shown).any() else 0.0, 2.5 * test.band)
-        ax.set_ylim(-limit, limit)
-        ax.set_xlabel(r"lag $\tau$")
-        ax.grid(alpha=0.3)
-    for ax in axes[n:]:
-        ax.set_visible(False)
-    fig.suptitle(title or "residual validity tests (shaded: 95 % confidence band)")
-    return _save(fig, path, dpi)
+    from .figures import residual_tests_figure
+
+    return _save(residual_tests_figure(tests, title=title), path, dpi)
 
 
 # ----------------------------------------------------------------------------------------------------------

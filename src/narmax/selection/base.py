@@ -137,6 +137,9 @@ def select_structure(
         if simulation and result.fit.estimator != "simulation":
             result = _simulation_estimate(design, result, alpha)
     result.info.elapsed_s = time.perf_counter() - t0
+    if result.term_names is None:
+        result.term_names = [str(design.terms[int(i)]) for i in result.selected]
+        result.n_candidates = design.p
     if not result.info.method:
         result.info.method = method
     if result.info.alpha is None:

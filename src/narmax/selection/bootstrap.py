@@ -269,6 +269,7 @@ class BootstrapTester:
             distance=distance,
             extra={"boot_z": zval, "asl": asl, "boot_mean": ts.mean(axis=1)},
             interval="bootstrap_percentile",
+            replicates=ts,
         )
 
     def _refit_replicates(self, fit: SubModelFit, e: np.ndarray) -> np.ndarray:

@@ -74,6 +74,8 @@ class Significance:
         Further per-term statistics for the result.
     interval : {"t", "bootstrap_percentile"}
         Kind of the reported intervals.
+    replicates : ndarray, optional
+        The bootstrap estimates Θ* (k × B) the statistics were computed from (bootstrap testers only).
     """
 
     order: np.ndarray
@@ -86,6 +88,7 @@ class Significance:
     distance: np.ndarray
     extra: dict[str, np.ndarray] = field(default_factory=dict)
     interval: str = "t"
+    replicates: np.ndarray | None = None
 
 
 Tester = Callable[..., Significance]
@@ -518,6 +521,7 @@ def finish_result(
         info,
         stats_,
         sig.interval,
+        sig.replicates,
     )
 
 

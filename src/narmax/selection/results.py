@@ -197,6 +197,15 @@ class SelectionResult:
     interval : {"t", "bootstrap_percentile"}
         Kind of ``ci_low`` / ``ci_high`` (and of ``std_errors``: bootstrap standard errors with
         ``"bootstrap_percentile"``).
+    replicates : ndarray, optional
+        Bootstrap methods: the bootstrap estimates Θ* (terms × B, rows in the order of ``selected``) of
+        the fit the final decisions were taken on (the one-step fit, also when ``estimator="simulation"``
+        re-estimated the model afterwards); None for the other methods.
+    term_names : list of str, optional
+        Canonical text of the selected terms (set by :func:`~narmax.selection.select_structure`; used by
+        the notebook display).
+    n_candidates : int, optional
+        Size of the candidate set (set with ``term_names``).
     """
 
     method: str
@@ -209,6 +218,9 @@ class SelectionResult:
     info: SelectionInfo = field(default_factory=SelectionInfo)
     statistics: dict[str, np.ndarray] = field(default_factory=dict)
     interval: str = "t"
+    replicates: np.ndarray | None = None
+    term_names: list[str] | None = None
+    n_candidates: int | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.info, SelectionInfo):
@@ -241,6 +253,35 @@ class SelectionResult:
     def terms(self, design: Design) -> list[Term]:
         """The selected terms of ``design``."""
         return [design.terms[i] for i in self.selected]
+
+    def _names(self) -> list[str]:
+        if self.term_names is not None:
+            return list(self.term_names)
+        return [f"column {int(i)}" for i in self.selected]
+
+    def _repr_html_(self) -> str:
+        """Notebook display: the method, the estimator, the coefficient table and the history."""
+        from ..display import selection_html
+
+        return selection_html(self)
+
+    def plot_history(self, *, title: str | None = None) -> Any:
+        """The detection step by step: model size and the statistic of each decision.
+
+        Parameters
+        ----------
+        title : str, optional
+            Figure title.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+            Draw it in a notebook, or save it with ``fig.savefig(path)``.
+        """
+        from ..figures import history_figure
+
+        return history_figure([h.to_dict() for h in self.history], n_candidates=self.n_candidates,
+                              title=title or f"{self.method}: structure detection history")
 
 
 def t_intervals(fit: ELSResult | PEMResult, alpha: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
