@@ -51,13 +51,15 @@ TEST_TITLES = {
 _KIND_LABELS = {"free_run": "free-run simulation", "one_step": "one-step prediction"}
 
 
-def new_figure(width: float, height: float) -> Any:
-    """An empty figure of ``width`` × ``height`` inches with constrained layout on the Agg canvas.
+def new_figure(width: float, height: float, layout: str | None = "constrained") -> Any:
+    """An empty figure of ``width`` × ``height`` inches on the Agg canvas.
 
     Parameters
     ----------
     width, height : float
         Size in inches.
+    layout : str or None, default "constrained"
+        Matplotlib layout engine (None: place the axes with ``subplots_adjust``; much faster for many panels).
 
     Returns
     -------
@@ -66,7 +68,7 @@ def new_figure(width: float, height: float) -> Any:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(width, height), layout="constrained")
+    fig = Figure(figsize=(width, height), layout=layout)
     FigureCanvasAgg(fig)
     return fig
 
@@ -97,6 +99,7 @@ def prediction_figure(
     title: str | None = None,
     ylabel: str = "output",
     max_panels: int = 4,
+    zoom: int | None = None,
 ) -> Any:
     """Model output over measured output, one panel per record.
 
@@ -114,6 +117,8 @@ def prediction_figure(
         Label of the y axes.
     max_panels : int, default 4
         Records drawn at most (the rest are named in the title).
+    zoom : int, optional
+        Also draw, right of each record, its middle ``zoom`` samples (for records much longer than that).
 
     Returns
     -------
@@ -124,12 +129,28 @@ def prediction_figure(
         raise ParameterError("no records to plot")
     shown = panels[:max_panels]
     fig = new_figure(10, 2.2 + 2.0 * len(shown))
-    axes = np.atleast_1d(fig.subplots(len(shown), 1)).ravel()
-    for ax, p in zip(axes, shown, strict=True):
+    if zoom:
+        grid = np.atleast_2d(fig.subplots(len(shown), 2, gridspec_kw={"width_ratios": [2.2, 1]}))
+        axes, zooms = grid[:, 0], grid[:, 1]
+    else:
+        axes, zooms = np.atleast_1d(fig.subplots(len(shown), 1)).ravel(), [None] * len(shown)
+    for ax, ax_zoom, p in zip(axes, zooms, shown, strict=True):
         t = np.asarray(p["t"], dtype=float)
-        if p.get("measured") is not None:
-            ax.plot(t, np.asarray(p["measured"], dtype=float), label="measured", **MEASURED)
-        ax.plot(t, np.asarray(p["predicted"], dtype=float), label=_KIND_LABELS.get(kind, kind), **PREDICTED)
+        measured = None if p.get("measured") is None else np.asarray(p["measured"], dtype=float)
+        predicted = np.asarray(p["predicted"], dtype=float)
+        if measured is not None:
+            ax.plot(t, measured, label="measured", **MEASURED)
+        ax.plot(t, predicted, label=_KIND_LABELS.get(kind, kind), **PREDICTED)
+        if ax_zoom is not None:
+            width = max(2, min(int(zoom), t.size))
+            w = slice((t.size - width) // 2, (t.size - width) // 2 + width)
+            ax.axvspan(t[w][0], t[w][-1], color="tab:orange", alpha=0.15, lw=0)
+            if measured is not None:
+                ax_zoom.plot(t[w], measured[w], **MEASURED)
+            ax_zoom.plot(t[w], predicted[w], **PREDICTED)
+            ax_zoom.set(xlabel=p.get("xlabel", "sample"), title=f"middle {width} samples (shaded)")
+            ax_zoom.set_xlim(t[w][0], t[w][-1])
+            ax_zoom.grid(alpha=0.3)
         text = str(p.get("label") or "")
         fit = p.get("fit")
         if fit:
@@ -283,7 +304,10 @@ def bootstrap_figure(terms: Sequence[str], replicates: Any, estimates: Sequence[
     k = min(reps.shape[0], max_panels)
     cols = min(4, k)
     rows = math.ceil(k / cols)
-    fig = new_figure(3.1 * cols, 2.3 * rows + 0.5)
+    height = 2.3 * rows + 0.6
+    fig = new_figure(3.1 * cols, height, layout=None)
+    fig.subplots_adjust(left=0.05, right=0.98, bottom=0.35 / height, top=1 - 0.6 / height, wspace=0.3,
+                        hspace=0.55)
     axes = np.atleast_1d(fig.subplots(rows, cols)).ravel()
     for i, ax in enumerate(axes[:k]):
         row = reps[i][np.isfinite(reps[i])]
@@ -292,7 +316,9 @@ def bootstrap_figure(terms: Sequence[str], replicates: Any, estimates: Sequence[
         if row.size:
             ax.hist(row, bins=max(5, min(30, row.size // 4)), color="tab:blue", alpha=0.75)
         ax.axvline(estimates[i], color="tab:red", lw=1.2)
-        ax.axvline(0.0, color="0.3", lw=0.7, ls=":")
+        span = [v for v in (*row, estimates[i]) if np.isfinite(v)]
+        if span and min(span) <= 0.0 <= max(span):  # zero only where it falls among the replicates
+            ax.axvline(0.0, color="0.3", lw=0.7, ls=":")
         ax.set_title(str(terms[i]), fontsize="small")
         ax.tick_params(labelsize="x-small")
     for ax in axes[k:]:

@@ -151,13 +151,21 @@ class DataOptions:
         return LoadedData(record, valid, 0)
 
 
-def data_options(*, validation_required: bool = False) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+def data_options(
+    *, validation_required: bool = False, columns_required: bool = True, validation: bool = True
+) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
     """Decorator adding the data options to a click command; the callback gets them as ``data``.
 
     Parameters
     ----------
     validation_required : bool, default False
         Whether the command needs ``--validation`` or ``--split``.
+    columns_required : bool, default True
+        Whether ``--input`` and ``--output`` are required (``predict`` and ``report`` take them from the
+        model when they are not given; their ``DataOptions`` fields are then None).
+    validation : bool, default True
+        Whether the command has ``--validation`` and ``--split`` (``predict`` and ``report`` take every
+        record as it is).
 
     Returns
     -------
@@ -167,9 +175,9 @@ def data_options(*, validation_required: bool = False) -> Callable[[Callable[...
     """
     needed = "; this or --split is required" if validation_required else ""
     options = [
-        click.option("--input", "inputs", required=True, metavar="COL[,COL...]",
+        click.option("--input", "inputs", required=columns_required, metavar="COL[,COL...]",
                      help="Input column(s), comma separated, in the order u1, u2, ..."),
-        click.option("--output", "output", required=True, metavar="COL", help="Output column."),
+        click.option("--output", "output", required=columns_required, metavar="COL", help="Output column."),
         click.option("--columns", metavar="NAME[,NAME...]",
                      help="Names for all columns of the files (for files without a header line)."),
         click.option("--validation", type=click.Path(dir_okay=False), metavar="VAL",
@@ -183,10 +191,15 @@ def data_options(*, validation_required: bool = False) -> Callable[[Callable[...
                      help="Remove column means first."),
     ]
 
+    if not validation:  # drop --validation and --split
+        options = options[:3] + options[5:]
+
     def decorate(callback: Callable[..., Any]) -> Callable[..., Any]:
         @functools.wraps(callback)
         def with_data(*args: Any, **kwargs: Any) -> Any:
-            values = {name: kwargs.pop(name) for name in _NAMES}
+            values = {name: kwargs.pop(name, None) for name in _NAMES}
+            values["decimate"] = values["decimate"] or 1
+            values["remove_mean"] = bool(values["remove_mean"])
             return callback(*args, data=DataOptions(**values, validation_required=validation_required), **kwargs)
 
         for option in reversed(options):

@@ -48,19 +48,25 @@ def fit_line(fit: dict) -> str:
                    "mean every signal, none no signal. The model reports them and works in the data's units.")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the result JSON here.")
 @click.option("--model-out", type=click.Path(dir_okay=False), help="Write the model JSON (load with NarmaxModel.load).")
+@click.option("--report", "report_path", type=click.Path(dir_okay=False),
+              help="Write the self-contained HTML report here (as narmax report).")
 @limit_options("max_candidates", "max_memory")
 def fit(path: str, data: DataOptions, spec: str, method: str, alpha: float, n_bootstrap: int, seed: int,
-        max_iter: int, estimator: str, operating_point: str, json_path: str | None, model_out: str | None) -> None:
+        max_iter: int, estimator: str, operating_point: str, json_path: str | None, model_out: str | None,
+        report_path: str | None) -> None:
     """Structure detection (or, with --method none, estimation of the whole candidate set) on DATA.
 
     DATA is a CSV, MAT or Parquet file.
     """
     from ..estimator import NarmaxRegressor, fit_result_dict
+    from ..report import fit_provenance
+    from .report import data_options_dict, fit_report_html
 
     t0 = time.perf_counter()
     outputs = Outputs(inputs={"DATA": path, "--validation": data.validation})
     outputs.file("--json", json_path)
     outputs.file("--model-out", model_out)
+    outputs.file("--report", report_path, suffixes=(".html", ".htm"))
     data.check()
     check_method(method)
     outputs.check()
@@ -81,6 +87,11 @@ def fit(path: str, data: DataOptions, spec: str, method: str, alpha: float, n_bo
         messages.append(stability.message())
     echo_warnings(messages)
     result["warnings"] = messages
+    result["provenance"] = fit_provenance([path], [data.validation] if data.validation else [],
+                                          data_options_dict(data), candidates_spec=cset.spec, seed=seed)
+    html = None
+    if report_path:
+        html = fit_report_html(result, est.model_, record, val_rec, path, data, loaded.offset)
     click.echo(est.model_.equation())
     click.echo(f"identification: {fit_line(result['fit'])}")
     if val is not None:
@@ -88,6 +99,8 @@ def fit(path: str, data: DataOptions, spec: str, method: str, alpha: float, n_bo
     with outputs:
         outputs.json("--json", result)
         outputs.text("--model-out", est.model_.to_json(indent=2))
+        if html is not None:
+            outputs.text("--report", html)
 
 
 def _candidate_set(spec: str, record: Any) -> Any:
