@@ -10,7 +10,7 @@ import click
 
 from .data_options import DataOptions, data_options
 from .limits import limit_options
-from .methods import METHODS_HELP, check_method, list_methods_option
+from .methods import METHODS_HELP, check_method, list_methods_option, methods_epilog
 from .output import Outputs, echo_warnings
 
 __all__ = ["fit", "fit_line"]
@@ -25,7 +25,26 @@ def fit_line(fit: dict) -> str:
     return f"{figures} (free run from the {how})"
 
 
-@click.command("fit")
+SPEC_HELP = """\b
+Candidate specs (--candidates; docs/interface.md section 2):
+  poly:nu=NU,nz=NZ,ne=NE,degree=L[,umin=0]
+      every monomial up to degree L in u(n-umin)..u(n-NU), z(n-1)..z(n-NZ),
+      e(n-1)..e(n-NE), and the constant 1
+      e.g. poly:nu=2,nz=2,ne=2,degree=3  (120 terms)
+  additive:nu=NU,nz=NZ,ne=NE,basis=B[,su=S,sz=S,se=S][,umin=0]
+      the constant, every linear lagged term and B[term,scale] of each (Eq. 22);
+      bases tanh, sigmoid, satlin (or one registered with narmax.register_basis)
+      e.g. additive:nu=4,nz=4,ne=4,basis=tanh  (27 terms, the default)
+  terms:T1;T2;...
+      an explicit list of terms
+      e.g. terms:1;u(n-1);z(n-1);u(n-1)^2*z(n-2);tanh[u(n-1),0.5];e(n-1)
+  Several inputs: every input gets the lags of nu/umin; nuK=, uminK= override
+  them for input K, e.g. poly:nu=2,nu2=1,nz=1,ne=0,degree=2 with --input a,b.
+  Term notation: u(n-K) input (u1, u2, ... for several), z(n-K) output, e(n-K)
+  prediction error, ^P power, * product.  narmax candidates SPEC lists a set."""
+
+
+@click.command("fit", epilog=SPEC_HELP + "\n\n" + methods_epilog())
 @click.argument("path", metavar="DATA", type=click.Path(dir_okay=False))
 @data_options()
 @click.option("--candidates", "spec", default="additive:nu=4,nz=4,ne=4,basis=tanh", show_default=True,

@@ -13,10 +13,21 @@ from typing import Any
 
 import click
 
-__all__ = ["BUILTIN_METHODS", "METHODS_HELP", "list_methods_option", "check_method"]
+__all__ = ["BUILTIN_METHODS", "METHOD_SUMMARIES", "METHODS_HELP", "methods_epilog", "list_methods_option", "check_method"]
 
 #: The built-in structure-detection methods, as registered by :mod:`narmax.selection`.
 BUILTIN_METHODS = ("bootstrap", "ttest", "stepwise", "frols", "frols+bootstrap", "frols+ttest", "none")
+
+#: One line per built-in method for ``narmax fit --help`` (a test keeps its keys equal to the registry).
+METHOD_SUMMARIES = {
+    "bootstrap": "residual-bootstrap backward elimination (the paper's Sec. IV-C; percentile intervals)",
+    "ttest": "t-test backward elimination (Sec. IV-A; t intervals)",
+    "stepwise": "stepwise regression: F-to-enter / F-to-remove (Sec. IV-B)",
+    "frols": "forward orthogonal least squares, error-reduction ratio, stopped by a criterion",
+    "frols+bootstrap": "FROLS pre-selection, then bootstrap backward elimination",
+    "frols+ttest": "FROLS pre-selection, then t-test backward elimination",
+    "none": "no detection: estimate the whole candidate set",
+}
 
 #: The list of methods for the help of ``--method`` / ``--methods``.
 METHODS_HELP = f"{', '.join(BUILTIN_METHODS[:-1])} or {BUILTIN_METHODS[-1]} (see --list-methods)"
@@ -69,3 +80,16 @@ def list_methods_option(command: Callable[..., Any]) -> Callable[..., Any]:
     """
     return click.option("--list-methods", is_flag=True, expose_value=False, is_eager=True, callback=_list_methods,
                         help="List the registered structure-detection methods and exit.")(command)
+
+
+def methods_epilog() -> str:
+    """The ``Methods`` block of ``narmax fit --help``: every built-in method with one line (click ``\\b`` block).
+
+    Returns
+    -------
+    str
+    """
+    width = max(len(m) for m in BUILTIN_METHODS) + 2
+    lines = ["\b", "Methods (--method; --list-methods also shows methods registered by user code):"]
+    lines += [f"  {m:<{width}}{METHOD_SUMMARIES[m]}" for m in BUILTIN_METHODS]
+    return "\n".join(lines)

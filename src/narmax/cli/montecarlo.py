@@ -7,6 +7,7 @@ the 27-term additive tanh candidate set.  The study is :mod:`narmax.studies.mont
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import click
@@ -66,10 +67,13 @@ DEFAULT_METHODS_TEXT = "bootstrap,ttest,stepwise"
               help="Write the per-term selection frequencies (CSV) here.")
 @click.option("--plot", "plot_path", type=click.Path(dir_okay=False), help="Write the Fig. 3-style figure here.")
 @click.option("--progress/--no-progress", default=True, show_default=True, help="Progress bar (on a terminal).")
+@click.option("--estimate/--no-estimate", default=True, show_default=True,
+              help="Before a long study (200,000 samples in all or more), time one short realization and print an "
+                   "estimate of the run time.")
 @limit_options("max_candidates", "max_memory", "max_grid")
 def montecarlo(system, snr_text, n_text, runs, methods_text, method_option, levels, alpha, n_bootstrap, spec, seed,
                jobs, scheduler, connect_timeout, store_path, max_tasks, json_path, csv_path, terms_csv_path,
-               plot_path, progress) -> None:
+               plot_path, progress, estimate) -> None:
     """The paper's Monte-Carlo protocol: exact/over/under rates per method, SNR and N.
 
     Section VI and Fig. 3 of the paper.  Every realization is simulated once and given to every method.  With
@@ -118,6 +122,13 @@ def montecarlo(system, snr_text, n_text, runs, methods_text, method_option, leve
         + (f"Dask scheduler {scheduler}" if scheduler else f"{jobs} job(s)"),
         err=True,
     )
+    if estimate and scheduler is None and max_tasks != 0:
+        from ..studies.montecarlo.estimate import estimate_run_time, worth_estimating
+
+        if worth_estimating(config, max_tasks):
+            guess = estimate_run_time(config, jobs=jobs, tasks=max_tasks)
+            resumed = store_path is not None and Path(store_path).exists()
+            click.echo(replace(guess, resumed=resumed).message(), err=True)
     summary = run_montecarlo(config, jobs=jobs, scheduler=scheduler, store_path=store_path, progress=progress,
                              max_tasks=max_tasks, connect_timeout=connect_timeout)
     click.echo(format_table(summary), nl=False)
