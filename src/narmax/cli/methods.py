@@ -13,7 +13,8 @@ from typing import Any
 
 import click
 
-__all__ = ["BUILTIN_METHODS", "METHOD_SUMMARIES", "METHODS_HELP", "methods_epilog", "list_methods_option", "check_method"]
+__all__ = ["BUILTIN_METHODS", "METHOD_SUMMARIES", "METHODS_HELP", "methods_epilog", "list_methods_option",
+           "check_method"]
 
 #: The built-in structure-detection methods, as registered by :mod:`narmax.selection`.
 BUILTIN_METHODS = ("bootstrap", "ttest", "stepwise", "frols", "frols+bootstrap", "frols+ttest", "none")
