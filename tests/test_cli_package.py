@@ -84,7 +84,7 @@ def test_command_table_matches_the_commands():
         assert click.Command(name, help=short).get_short_help_str(200) == command.get_short_help_str(200)
         modules.discard(module.rsplit(".", 1)[1])
     # every remaining module is shared code, not a command the table forgot
-    assert modules == {"__init__", "__main__", "data_options", "limits", "methods", "output", "parsing"}
+    assert modules == {"__init__", "__main__", "data_options", "limits", "methods", "model_data", "output", "parsing"}
     ctx = click.Context(cli)
     assert cli.list_commands(ctx) == sorted(COMMANDS)
     assert cli.get_command(ctx, "fit").name == "fit" and cli.get_command(ctx, "nope") is None

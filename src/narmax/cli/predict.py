@@ -98,15 +98,24 @@ def _tests_json(tests: list[Any]) -> list[dict[str, Any]]:
 
 def _metrics(model: Any, paths: tuple[str, ...], records: list[Any], kind: str, how: str,
              model_path: str) -> dict[str, Any]:
-    """The --json result: labelled percent fits and residual tests, over all records and per record."""
+    """The --json result: labelled percent fits, the RMSE of --mode, residual tests; all records and per record."""
+    import numpy as np
+
     from .._version import __version__
 
     per_record = []
+    squares, count = 0.0, 0
     for path, r in zip(paths, records, strict=True):
-        per_record.append({"file": path, "n_samples": r.n_samples, "fit": model.fit_metrics(r, initial=how),
+        pred = model.evaluate(r, initial=how)
+        err = r.z - (pred.free_run if kind == "free_run" else pred.one_step)
+        err = err[np.isfinite(err)]
+        squares, count = squares + float(err @ err), count + err.size
+        per_record.append({"file": path, "n_samples": r.n_samples, "fit": pred.fit(),
+                           "rmse": float(np.sqrt(err @ err / err.size)),
                            "residual_tests": _tests_json(model.residual_tests(r))})
     return {"model": model_path, "terms": model.term_names, "mode": kind, "initial": how,
             "n_records": len(records), "fit": model.fit_metrics(records, initial=how),
+            "rmse": float(np.sqrt(squares / count)),
             "residual_tests": _tests_json(model.residual_tests(records)), "records": per_record,
             "narmax_version": __version__}
 
@@ -117,10 +126,12 @@ def _summary_lines(result: dict[str, Any] | None, paths: tuple[str, ...]) -> lis
     if result is None:
         return []
     lines = []
+    what = result["mode"].replace("_", "-")
     if len(paths) > 1:
         for rec in result["records"]:
-            lines.append(f"{rec['file']}: {fit_line(rec['fit'])}")
-    lines.append(f"all records: {fit_line(result['fit'])}" if len(paths) > 1 else fit_line(result["fit"]))
+            lines.append(f"{rec['file']}: {fit_line(rec['fit'])}; {what} RMSE {rec['rmse']:.4g}")
+    prefix = "all records: " if len(paths) > 1 else ""
+    lines.append(f"{prefix}{fit_line(result['fit'])}; {what} RMSE {result['rmse']:.4g}")
     tests = result["residual_tests"]
     passed = [t["name"] for t in tests if t["passed"]]
     failed = [t["name"] for t in tests if not t["passed"]]

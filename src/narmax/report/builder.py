@@ -112,6 +112,7 @@ def _dataset_section(model: Any, ds: DataSet) -> dict[str, Any]:
         "tests": [{"name": _TEST_NAMES.get(t.name, t.name), "outside": f"{100 * t.fraction_outside:.0f} %",
                    "band": format_number(t.band, 3), "verdict": "pass" if t.passed else "fail"} for t in tests],
         "tests_passed": sum(t.passed for t in tests),
+        "first_input": model.input_columns[0] if model.n_inputs > 1 else "",
         "n_tests": len(tests),
     }
 
