@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any
 
 import click
@@ -71,11 +70,9 @@ def load_records(model: Any, paths: tuple[str, ...], data: DataOptions, *, need_
             f"({', '.join(inputs)})")
     if need_output and data.output is None:
         raise click.ClickException("give --output COL: one-step prediction and --initial need the measured output")
-    # without an output column, the loader reads the first input column in its place; it is replaced below
-    loader = dataclasses.replace(data, output=data.output if data.output is not None else inputs[0])
     records = []
     for path in paths:
-        record = loader.load(path).identification
+        record = data.load(path).identification if data.output is not None else _inputs_only(path, inputs, data)
         if record.n_samples <= model.max_lag:
             raise click.ClickException(
                 f"DATA {path!r} has {record.n_samples} row(s) after conditioning; the model reaches back "
@@ -85,3 +82,17 @@ def load_records(model: Any, paths: tuple[str, ...], data: DataOptions, *, need_
                             record.input_columns, model.output_column)
         records.append(record)
     return records
+
+
+_NO_OUTPUT = "__narmax_no_output__"
+
+
+def _inputs_only(path: str, inputs: list[str], data: DataOptions) -> Any:
+    """The input columns of ``path`` as a record (conditioned as the data options say; its output is a dummy)."""
+    from ..io import load_record, read_table
+    from .parsing import parse_columns
+
+    names = parse_columns(data.columns, "--columns") if data.columns is not None else None
+    table = read_table(path, columns=names)
+    table[_NO_OUTPUT] = 0.0  # the loader wants an output column; the caller replaces it
+    return load_record(table, inputs, _NO_OUTPUT, decimate=data.decimate, remove_mean=data.remove_mean)

@@ -157,4 +157,4 @@ def _figure(model: Any, records: list[Any], predictions: list[Any], kind: str, p
         fit = {"vaf": vaf(r.z, zhat), "nrmse_fit": nrmse_fit(r.z, zhat)} if has_output else None
         panels.append({"t": t, "measured": r.z if has_output else None, "predicted": zhat, "label": path,
                        "xlabel": xlabel, "fit": fit})
-    return prediction_figure(panels, kind=kind, ylabel=model.output_column)
+    return prediction_figure(panels, kind=kind, ylabel=records[0].output_column)

@@ -95,7 +95,7 @@ def _dataset_section(model: Any, ds: DataSet) -> dict[str, Any]:
             panels.append({"t": t, "measured": r.z, "predicted": zhat, "label": name, "xlabel": xlabel,
                            "fit": {"vaf": vaf(r.z, zhat), "nrmse_fit": nrmse_fit(r.z, zhat)}})
         longest = max(r.n_samples for r in ds.records)
-        fig = prediction_figure(panels, kind=kind, ylabel=model.output_column, max_panels=6,
+        fig = prediction_figure(panels, kind=kind, ylabel=ds.records[0].output_column, max_panels=6,
                                 zoom=min(400, longest // 5) if longest > 1200 else None,
                                 title=f"{ds.role} data: {what} over measured output")
         figures.append({"src": _png(fig), "alt": f"{ds.role}: {what} over measured output"})
