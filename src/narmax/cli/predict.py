@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import click
@@ -155,6 +156,6 @@ def _figure(model: Any, records: list[Any], predictions: list[Any], kind: str, p
         if r.fs:
             t, xlabel = t / float(r.fs), "time (s)"
         fit = {"vaf": vaf(r.z, zhat), "nrmse_fit": nrmse_fit(r.z, zhat)} if has_output else None
-        panels.append({"t": t, "measured": r.z if has_output else None, "predicted": zhat, "label": path,
+        panels.append({"t": t, "measured": r.z if has_output else None, "predicted": zhat, "label": Path(path).name,
                        "xlabel": xlabel, "fit": fit})
     return prediction_figure(panels, kind=kind, ylabel=records[0].output_column)

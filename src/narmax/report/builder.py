@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import base64
 import datetime as _dt
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cache
@@ -81,6 +82,12 @@ def _time(record: Any, offset: int) -> tuple[np.ndarray, str]:
     return t, "sample"
 
 
+def _short(name: str) -> str:
+    """A file name for a panel title: its last component (with a ``(after --split N)`` note kept)."""
+    path, sep, note = name.partition(" (")
+    return os.path.basename(path) + (sep + note if sep else "")
+
+
 def _dataset_section(model: Any, ds: DataSet) -> dict[str, Any]:
     """Figures and tables of one data set: free run and one-step over measured, residual tests."""
     offsets = ds.offsets or [0] * len(ds.records)
@@ -92,7 +99,7 @@ def _dataset_section(model: Any, ds: DataSet) -> dict[str, Any]:
         for r, p, name, off in zip(ds.records, preds, ds.files, offsets, strict=True):
             zhat = p.free_run if kind == "free_run" else p.one_step
             t, xlabel = _time(r, off)
-            panels.append({"t": t, "measured": r.z, "predicted": zhat, "label": name, "xlabel": xlabel,
+            panels.append({"t": t, "measured": r.z, "predicted": zhat, "label": _short(name), "xlabel": xlabel,
                            "fit": {"vaf": vaf(r.z, zhat), "nrmse_fit": nrmse_fit(r.z, zhat)}})
         longest = max(r.n_samples for r in ds.records)
         fig = prediction_figure(panels, kind=kind, ylabel=ds.records[0].output_column, max_panels=6,
