@@ -114,3 +114,11 @@ def test_plot_history_returns_a_figure(est, tmp_path):
     assert sizes[0] == 15 and sizes[-1] == e.selection_.n_terms
     fig.savefig(tmp_path / "h.png")
     assert (tmp_path / "h.png").stat().st_size > 1000
+
+
+def test_history_of_a_forward_method_starts_from_no_terms(est):
+    _, rec = est
+    e = narmax.NarmaxRegressor(candidates="poly:nu=2,nz=2,ne=0,degree=2,umin=1", method="stepwise").fit(rec)
+    sizes = e.selection_.plot_history().get_axes()[0].get_lines()[0].get_ydata()
+    assert e.selection_.history[0].action == "add"
+    assert sizes[0] == 0 and sizes[-1] == e.selection_.n_terms

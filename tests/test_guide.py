@@ -14,8 +14,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
 from conftest import SHARED_DATA
 
 GUIDE = Path(__file__).resolve().parents[1] / "docs" / "guide.md"

@@ -230,7 +230,8 @@ def history_figure(history: Sequence[Mapping[str, Any]], *, n_candidates: int | 
         Steps as in the ``history`` of ``narmax fit --json`` (``step``, ``action``, ``removed``, ``added``,
         ``statistic``, ``statistic_name``, ``n_terms``).
     n_candidates : int, optional
-        Size of the candidate set, drawn as step 0 when the history does not start with a pre-selection.
+        Size of the candidate set, drawn when the history is empty (otherwise the size before the first step
+        follows from it: the candidates for a backward method, none for a forward one).
     title : str, optional
         Figure title.
 
@@ -243,9 +244,15 @@ def history_figure(history: Sequence[Mapping[str, Any]], *, n_candidates: int | 
     ax_size, ax_stat = fig.subplots(2, 1, sharex=True)
     xs: list[float] = []
     sizes: list[float] = []
-    if n_candidates is not None and not (steps and steps[0].get("action") == "preselect"):
-        xs.append(0)
-        sizes.append(n_candidates)
+    first = steps[0] if steps else None
+    if first is None:
+        if n_candidates is not None:
+            xs.append(0)
+            sizes.append(n_candidates)
+    elif first.get("action") != "preselect" and first.get("n_terms") is not None:
+        # the size before the first step: backward methods start from the candidates, forward ones from none
+        xs.append(float(first.get("step", 1)) - 1)
+        sizes.append(float(first["n_terms"]) - len(first.get("added") or []) + len(first.get("removed") or []))
     for h in steps:
         xs.append(float(h.get("step", len(xs))))
         sizes.append(float(h.get("n_terms", np.nan)))

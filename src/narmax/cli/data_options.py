@@ -42,10 +42,10 @@ class DataOptions:
 
     Parameters
     ----------
-    inputs : str
-        ``--input``: input column(s), comma separated.
-    output : str
-        ``--output``: the output column.
+    inputs : str or None
+        ``--input``: input column(s), comma separated (None: not given, on commands where it is optional).
+    output : str or None
+        ``--output``: the output column (None: not given, on commands where it is optional).
     columns : str, optional
         ``--columns``: names of all columns of files without a header line.
     validation : str, optional
@@ -60,8 +60,8 @@ class DataOptions:
         Whether the command needs a validation record (``--validation`` or ``--split``).
     """
 
-    inputs: str
-    output: str
+    inputs: str | None
+    output: str | None
     columns: str | None = None
     validation: str | None = None
     split: int | None = None
