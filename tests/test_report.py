@@ -78,6 +78,7 @@ def test_fit_report_is_self_contained_and_complete(fitted):
     for term in model.term_names:
         assert f">{term}<" in html
     assert "bootstrap percentile" in html and "θ0" in html
+    assert "&lt; 0.017" in html  # an achieved significance level of 0 with B = 60 replicates: below 1/B
     assert fit["provenance"]["data"][0]["sha256"] in html
     assert "Not shown" not in html
 

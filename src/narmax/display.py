@@ -114,6 +114,7 @@ def coefficient_rows(
     ci_low: Sequence[float] | None,
     ci_high: Sequence[float] | None,
     statistics: dict[str, Sequence[Any]] | None,
+    n_bootstrap: int | None = None,
 ) -> tuple[list[dict[str, Any]], list[str]]:
     """Rows of the coefficient table and the names of the statistic columns.
 
@@ -126,6 +127,9 @@ def coefficient_rows(
     statistics : dict of str to sequence, optional
         Per-term statistics of the detection (``t``, ``p_value``, ``boot_z``, ``asl`` …; ``order`` and
         ``boot_mean`` are left out).
+    n_bootstrap : int, optional
+        Replicates B of a bootstrap fit: an achieved significance level of 0 (no replicate crossed zero) is
+        shown as ``< 1/B``.
 
     Returns
     -------
@@ -144,9 +148,15 @@ def coefficient_rows(
             "std_error": format_number(None if std_errors is None else std_errors[i]),
             "ci_low": format_number(None if ci_low is None else ci_low[i]),
             "ci_high": format_number(None if ci_high is None else ci_high[i]),
-            "stats": [format_number(stats[k][i], 4) for k in names],
+            "stats": [_stat_text(k, stats[k][i], n_bootstrap) for k in names],
         })
     return rows, names
+
+
+def _stat_text(name: str, value: Any, n_bootstrap: int | None) -> str:
+    if name == "asl" and n_bootstrap and value is not None and float(value) == 0.0:
+        return f"< {format_number(1 / n_bootstrap, 2)}"
+    return format_number(value, 4)
 
 
 def interval_labels(alpha: float) -> tuple[str, str]:
@@ -177,7 +187,7 @@ def model_html(model: Any) -> str:
     str
     """
     rows, names = coefficient_rows(model.term_names, model.coefficients, model.std_errors, model.ci_low,
-                                   model.ci_high, _model_statistics(model))
+                                   model.ci_high, _model_statistics(model), model.info.get("n_bootstrap"))
     lo, hi = interval_labels(model.alpha)
     return environment().get_template("model.html.j2").render(
         style=_STYLE, n_terms=model.n_terms, output=model.output_column, inputs=", ".join(model.input_columns),
@@ -210,7 +220,7 @@ def selection_html(result: Any) -> str:
     """
     alpha = result.info.alpha if result.info.alpha is not None else 0.05
     rows, names = coefficient_rows(result._names(), result.fit.theta, result.std_errors, result.ci_low,
-                                   result.ci_high, result.statistics)
+                                   result.ci_high, result.statistics, result.info.details.get("n_bootstrap"))
     lo, hi = interval_labels(alpha)
     history = []
     for h in result.history:

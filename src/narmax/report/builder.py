@@ -231,8 +231,9 @@ def build_report(
     str
         The HTML text (figures embedded as base64 PNG; no external resource).
     """
+    n_boot = (fit or {}).get("n_bootstrap") if str((fit or {}).get("method", "")).endswith("bootstrap") else None
     rows, names = coefficient_rows(model.term_names, model.coefficients, model.std_errors, model.ci_low,
-                                   model.ci_high, _statistics(model))
+                                   model.ci_high, _statistics(model), n_boot or model.info.get("n_bootstrap"))
     lo, hi = interval_labels(model.alpha)
     fit = fit or None
     missing = list(missing)
