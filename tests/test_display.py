@@ -122,3 +122,13 @@ def test_history_of_a_forward_method_starts_from_no_terms(est):
     sizes = e.selection_.plot_history().get_axes()[0].get_lines()[0].get_ydata()
     assert e.selection_.history[0].action == "add"
     assert sizes[0] == 0 and sizes[-1] == e.selection_.n_terms
+
+
+def test_bootstrap_model_shows_asl_zero_below_one_over_b(est):
+    e, _ = est
+    model = e.model_
+    assert model.info["n_bootstrap"] == 100
+    assert np.any(model.statistics["asl"] == 0)
+    assert "&lt; 0.01" in model._repr_html_() and "&lt; 0.01" in e.selection_._repr_html_()
+    loaded = narmax.NarmaxModel.from_json(model.to_json())
+    assert loaded.info["n_bootstrap"] == 100

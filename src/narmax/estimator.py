@@ -274,6 +274,8 @@ class NarmaxRegressor:
             "els_iterations": int(fit.iterations),
             "els_converged": bool(fit.converged),
         }
+        if sel.replicates is not None:
+            info["n_bootstrap"] = int(np.asarray(sel.replicates).shape[1])
         return NarmaxModel(
             terms=terms,
             coefficients=fit.theta,
