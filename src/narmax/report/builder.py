@@ -160,8 +160,20 @@ def _settings(fit: dict[str, Any]) -> list[tuple[str, str]]:
             value = format_number(value)
         elif isinstance(value, list):
             value = ", ".join(str(v) for v in value) or "—"
-        rows.append((key.replace("_", " "), str(value)))
+        rows.append((_SETTING_LABELS.get(key, key.replace("_", " ")), str(value)))
     return rows
+
+
+#: Clearer names of some selection_info keys in the settings table.
+_SETTING_LABELS = {
+    "interval": "bootstrap decision rule",
+    "n_tested": "candidates tested",
+    "per_term_alpha": "per-term level",
+    "per_term_alpha_in": "per-term level to enter",
+    "per_term_alpha_out": "per-term level to stay",
+    "correction": "multiple-testing correction",
+    "estimator": "estimator of the final model",
+}
 
 
 def _stored_fits(fit: dict[str, Any]) -> list[dict[str, Any]]:
