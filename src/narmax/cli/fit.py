@@ -26,8 +26,8 @@ def fit_line(fit: dict) -> str:
 
 
 @click.command("fit")
-@click.argument("path", metavar="DATA", type=click.Path(dir_okay=False))
-@data_options()
+@click.argument("paths", metavar="DATA...", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@data_options(several=True)
 @click.option("--candidates", "spec", default="additive:nu=4,nz=4,ne=4,basis=tanh", show_default=True,
               help="Candidate-set spec.")
 @click.option("--method", default="bootstrap", show_default=True, help=f"Structure-detection method: {METHODS_HELP}.")
@@ -49,33 +49,35 @@ def fit_line(fit: dict) -> str:
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the result JSON here.")
 @click.option("--model-out", type=click.Path(dir_okay=False), help="Write the model JSON (load with NarmaxModel.load).")
 @limit_options("max_candidates", "max_memory")
-def fit(path: str, data: DataOptions, spec: str, method: str, alpha: float, n_bootstrap: int, seed: int,
+def fit(paths: tuple[str, ...], data: DataOptions, spec: str, method: str, alpha: float, n_bootstrap: int, seed: int,
         max_iter: int, estimator: str, operating_point: str, json_path: str | None, model_out: str | None) -> None:
     """Structure detection (or, with --method none, estimation of the whole candidate set) on DATA.
 
-    DATA is a CSV, MAT or Parquet file.
+    DATA is one or several CSV, MAT or Parquet files with the same columns, one record each (separate
+    experiments: no sample of one is a lag of another).  --split N cuts every file at sample N;
+    --validation may be repeated.
     """
     from ..estimator import NarmaxRegressor, fit_result_dict
 
     t0 = time.perf_counter()
-    outputs = Outputs(inputs={"DATA": path, "--validation": data.validation})
+    outputs = Outputs(inputs=data.inputs_map(paths))
     outputs.file("--json", json_path)
     outputs.file("--model-out", model_out)
-    data.check()
+    data.check(paths)
     check_method(method)
     outputs.check()
-    loaded = data.load(path)
-    record, val_rec = loaded.identification, loaded.validation
-    cset = _candidate_set(spec, record)
+    loaded = data.load(paths)
+    records, val = loaded.identification, loaded.validation
+    cset = _candidate_set(spec, records)
     data.check_lengths(loaded, cset.max_lag(), "the candidates")
-    val = None if val_rec is None else [val_rec]
     est = NarmaxRegressor(candidates=cset, method=method, alpha=alpha, n_bootstrap=n_bootstrap, seed=seed,
                           max_iter=max_iter, method_options={"estimator": estimator}, operating_point=operating_point)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        est.fit([record])
+        est.fit(records)
     messages = [str(w.message) for w in caught]
-    result = fit_result_dict(est, [record], val, elapsed_s=time.perf_counter() - t0)
+    result = fit_result_dict(est, records, val, elapsed_s=time.perf_counter() - t0)
+    result["data"] = data.provenance(loaded)
     stability = est.stability_
     if not stability.bounded:
         messages.append(stability.message())
@@ -90,10 +92,11 @@ def fit(path: str, data: DataOptions, spec: str, method: str, alpha: float, n_bo
         outputs.text("--model-out", est.model_.to_json(indent=2))
 
 
-def _candidate_set(spec: str, record: Any) -> Any:
-    """The candidate set of ``spec``, refused by the size limits before it is generated."""
+def _candidate_set(spec: str, records: list[Any]) -> Any:
+    """The candidate set of ``spec``, refused by the size limits (all records together) before it is generated."""
     from ..candidates import count_spec, parse_spec
     from ..limits import check_design
 
-    check_design(record.n_samples, count_spec(spec, record.n_inputs, check=False), f"candidate spec {spec!r}")
-    return parse_spec(spec, record.n_inputs)
+    m = records[0].n_inputs
+    check_design(sum(r.n_samples for r in records), count_spec(spec, m, check=False), f"candidate spec {spec!r}")
+    return parse_spec(spec, m)

@@ -166,14 +166,14 @@ def scale_search(
     sizes = [len(axes["su"]), len(axes["sz"]) if nz else 1, len(axes["se"]) if ne else 1]
     n_models = math.prod(sizes)
     check_grid_size(n_models, "the scale grid (" + " x ".join(map(str, sizes)) + ")")
-    outputs = Outputs(inputs={"ID": ident, "--validation": data.validation})
+    outputs = Outputs(inputs={"ID": ident, **({"--validation": data.validation[0]} if data.validation else {})})
     outputs.store("--out", store)
     outputs.file("--json", json_path)
     outputs.file("--model-out", model_out)
     outputs.folder("--plots", plots_dir, PLOT_NAMES if n_models > 1 else PLOT_NAMES[:-1])
     outputs.check()
     loaded = data.load(ident, fs=fs)
-    record, val, offset = loaded
+    (record,), (val,), offset = loaded.identification, loaded.validation, loaded.offset
     data.check_lengths(loaded, max(nu, nz, ne), "the candidates (--nu, --nz, --ne)")
 
     n_cand = 1 + 2 * (record.n_inputs * (nu - umin + 1) + nz + ne) if umin <= nu else 0
