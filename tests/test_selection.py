@@ -88,8 +88,8 @@ def test_result_records_history_and_statistics(s3):
     assert res.info.to_dict()["seed_entropy"] == res.info["seed_entropy"]
     assert res.history, "elimination must record its steps"
     for h in res.history:
-        assert {"step", "action", "removed", "added", "statistic", "statistic_name", "n_terms",
-                "els_iterations"} == set(h.to_dict())
+        keys = {"step", "action", "removed", "added", "statistic", "statistic_name", "n_terms", "els_iterations"}
+        assert keys <= set(h.to_dict()) <= keys | {"joint"}  # "joint": the joint test of a joint removal
     removed = [t for h in res.history for t in h.removed]
     added = [t for h in res.history for t in h.added]
     assert set(removed) - set(added) == set(design.term_names) - set(selected_names(design, res))

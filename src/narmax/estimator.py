@@ -18,12 +18,17 @@ from .metrics import vaf
 from .model import NarmaxModel
 from .regressors import Design
 from .selection import SelectionResult, method_names, select_structure
+from .selection.free_run import DEFAULT_HOLDOUT, check_holdout, holdout_possible
 from .terms import Term
 
-__all__ = ["NarmaxRegressor", "fit_result_dict", "OPERATING_POINTS", "OFFSET_DOMINANCE", "operating_point"]
+__all__ = ["NarmaxRegressor", "fit_result_dict", "OPERATING_POINTS", "OFFSET_DOMINANCE", "SELECT_RULES",
+           "operating_point"]
 
 OPERATING_POINTS = ("auto", "mean", "none")
 """Values of ``NarmaxRegressor(operating_point=...)`` / ``narmax fit --operating-point``."""
+
+SELECT_RULES = ("auto", "significance", "free_run")
+"""Values of ``NarmaxRegressor(select=...)`` (``narmax fit --select``, with ``free-run`` for ``free_run``)."""
 
 OFFSET_DOMINANCE = 0.5
 """``operating_point="auto"`` centres a signal whose |mean| exceeds this many standard deviations."""
@@ -98,6 +103,16 @@ class NarmaxRegressor:
         Offsets taken out of the data before identification (:func:`operating_point`): ``"auto"`` centres
         each signal whose offset dominates it (|mean| > 0.5 std), ``"mean"`` every signal, ``"none"``
         none.  The model stores them and takes and returns data in the user's units.
+    select : {"auto", "significance", "free_run"}, default "auto"
+        Which model structure detection returns (:mod:`narmax.selection.free_run`): the method's own
+        significance choice, or the model on the method's path whose free run (estimated initial state)
+        fits validation data best — the ``validation`` records of :meth:`fit`, else the last ``holdout`` of
+        every identification record, the chosen structure then re-estimated on all of them.  ``"auto"``:
+        ``free_run`` when validation records are given or every held-out part has at least
+        max(200, 20 × the largest lag) samples, else ``significance``.
+    holdout : float, optional
+        Fraction of every identification record held out for ``free_run`` (default 0.25 without validation
+        records; given explicitly it is used even when validation records are, which then stay independent).
 
     Attributes
     ----------
@@ -131,6 +146,8 @@ class NarmaxRegressor:
         tol: float = 1e-6,
         method_options: dict | None = None,
         operating_point: str = "auto",
+        select: str = "auto",
+        holdout: float | None = None,
     ) -> None:
         self.candidates = candidates
         self.method = method
@@ -142,6 +159,8 @@ class NarmaxRegressor:
         self.tol = tol
         self.method_options = method_options
         self.operating_point = operating_point
+        self.select = select
+        self.holdout = holdout
 
     # ------------------------------------------------------------------ sklearn protocol
     @classmethod
@@ -206,7 +225,7 @@ class NarmaxRegressor:
         return [Record(u, z)]
 
     # ------------------------------------------------------------------ fit / predict
-    def fit(self, X, y=None) -> NarmaxRegressor:
+    def fit(self, X, y=None, *, validation=None) -> NarmaxRegressor:
         """Identify the model from data.
 
         Parameters
@@ -215,6 +234,8 @@ class NarmaxRegressor:
             Inputs (or whole records, then ``y`` is None).
         y : array (N,), optional
             Measured output.
+        validation : Record or list of Record, optional
+            Validation records for ``select="free_run"`` / ``"auto"`` (in the user's units).
 
         Returns
         -------
@@ -225,10 +246,32 @@ class NarmaxRegressor:
         _check_design_size(self.candidates, records)
         cset = self._validate(records[0].n_inputs)
         _check_lengths(records, cset.max_lag())
+        if self.select not in SELECT_RULES:
+            raise ParameterError(f"The 'select' parameter of NarmaxRegressor must be one of {', '.join(SELECT_RULES)}; "
+                                 f"got {self.select!r}")
+        if self.holdout is not None:
+            check_holdout(self.holdout)
+        val_records = None if validation is None else as_records(validation)
+        for i, r in enumerate(val_records or []):
+            if r.n_inputs != records[0].n_inputs:
+                raise DataError(f"validation record {i + 1} has {r.n_inputs} input(s); the data has {records[0].n_inputs}")
+            if r.n_samples < cset.max_lag() + 2:
+                raise DataError(f"validation record {i + 1} has {r.n_samples} sample(s); the candidate set reaches back "
+                                f"{cset.max_lag()} samples, so scoring a free run needs at least {cset.max_lag() + 2}")
+        rule = self.select
+        if rule == "auto":
+            can = val_records is not None or holdout_possible(
+                records, DEFAULT_HOLDOUT if self.holdout is None else self.holdout, cset.max_lag())
+            rule = "free_run" if can else "significance"
         u0, z0 = operating_point(records, self.operating_point)
         user_records = records
         if np.any(u0 != 0.0) or z0 != 0.0:
             records = [Record(r.u - u0, r.z - z0, r.fs, r.input_columns, r.output_column) for r in records]
+            if val_records is not None:
+                val_records = [Record(r.u - u0, r.z - z0, r.fs, r.input_columns, r.output_column) for r in val_records]
+        select_kw: dict[str, Any] = {}
+        if rule == "free_run":
+            select_kw = {"select": "free_run", "validation": val_records, "holdout": self.holdout}
         for r in records:
             for j in range(r.n_inputs):
                 col = r.u[:, j]
@@ -251,8 +294,10 @@ class NarmaxRegressor:
             n_bootstrap=self.n_bootstrap,
             seed=self.seed,
             forced=forced_idx,
+            **select_kw,
             **options,
         )
+        sel.info.details["select_requested"] = self.select
         self.candidates_ = cset
         self.selection_ = sel
         self.design_ = design
@@ -375,6 +420,7 @@ def fit_result_dict(
     sel = est.selection_
     out: dict[str, Any] = {
         "method": sel.method,
+        "select": sel.info.details.get("select", "significance"),
         "alpha": float(est.alpha),
         "n_bootstrap": int(est.n_bootstrap),
         "seed": est.seed,

@@ -46,11 +46,21 @@ def fit_line(fit: dict) -> str:
 @click.option("--operating-point", type=click.Choice(["auto", "mean", "none"]), default="auto", show_default=True,
               help="Offsets taken out of the data: auto centres each signal whose |mean| exceeds half its std, "
                    "mean every signal, none no signal. The model reports them and works in the data's units.")
+@click.option("--select", "select", type=click.Choice(["auto", "significance", "free-run"]), default="auto",
+              show_default=True,
+              help="Which model on the method's path is returned: its significance choice, or the one whose free run "
+                   "fits validation data best (--validation, the --split part, else a hold-out of DATA). auto: "
+                   "free-run when there is validation data or DATA is long enough to hold out 25 %, else "
+                   "significance.")
+@click.option("--holdout", type=float, default=None, metavar="FRACTION",
+              help="With --select free-run/auto: score the path on the last FRACTION of DATA (default 0.25 without "
+                   "--validation/--split; given, it is used instead of them, which then stay independent).")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the result JSON here.")
 @click.option("--model-out", type=click.Path(dir_okay=False), help="Write the model JSON (load with NarmaxModel.load).")
 @limit_options("max_candidates", "max_memory")
 def fit(path: str, data: DataOptions, spec: str, method: str, alpha: float, n_bootstrap: int, seed: int,
-        max_iter: int, estimator: str, operating_point: str, json_path: str | None, model_out: str | None) -> None:
+        max_iter: int, estimator: str, operating_point: str, select: str, holdout: float | None, json_path: str | None,
+        model_out: str | None) -> None:
     """Structure detection (or, with --method none, estimation of the whole candidate set) on DATA.
 
     DATA is a CSV, MAT or Parquet file.
@@ -63,6 +73,10 @@ def fit(path: str, data: DataOptions, spec: str, method: str, alpha: float, n_bo
     outputs.file("--model-out", model_out)
     data.check()
     check_method(method)
+    if holdout is not None:
+        from ..selection.free_run import check_holdout
+
+        check_holdout(holdout)
     outputs.check()
     loaded = data.load(path)
     record, val_rec = loaded.identification, loaded.validation
@@ -70,17 +84,28 @@ def fit(path: str, data: DataOptions, spec: str, method: str, alpha: float, n_bo
     data.check_lengths(loaded, cset.max_lag(), "the candidates")
     val = None if val_rec is None else [val_rec]
     est = NarmaxRegressor(candidates=cset, method=method, alpha=alpha, n_bootstrap=n_bootstrap, seed=seed,
-                          max_iter=max_iter, method_options={"estimator": estimator}, operating_point=operating_point)
+                          max_iter=max_iter, method_options={"estimator": estimator}, operating_point=operating_point,
+                          select=select.replace("-", "_"), holdout=holdout)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        est.fit([record])
+        est.fit([record], validation=val if holdout is None else None)
     messages = [str(w.message) for w in caught]
     result = fit_result_dict(est, [record], val, elapsed_s=time.perf_counter() - t0)
     stability = est.stability_
     if not stability.bounded:
         messages.append(stability.message())
+    if est.selection_.info.details.get("validation") == "validation":
+        messages.append("the model was chosen by its free run on the validation data, so the validation figures are "
+                        "not independent of the selection (give --holdout to keep them so)")
     echo_warnings(messages)
     result["warnings"] = messages
+    details = est.selection_.info.details
+    if details.get("select") == "free_run":
+        path = details.get("path") or []
+        where = ("the validation data" if details.get("validation") == "validation"
+                 else f"the last {details.get('holdout'):g} of the identification data")
+        click.echo(f"selection by free run on {where}: {len(path)} models on the path, "
+                   f"{est.model_.n_terms} terms chosen (significance: {len(details.get('significance_terms', []))})")
     click.echo(est.model_.equation())
     click.echo(f"identification: {fit_line(result['fit'])}")
     if val is not None:

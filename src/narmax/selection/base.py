@@ -23,6 +23,7 @@ The registry itself is :mod:`narmax.selection.registry`, the result types :mod:`
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -33,8 +34,10 @@ from ..errors import NarmaxError, ParameterError
 from ..estimation import FitCache, check_alpha
 from ..estimation.simulation import simulation_refit
 from ..parallel import single_threaded_blas
+from ..data import Record
 from ..regressors import Design
 from ..terms import Term
+from .free_run import PARSIMONY, check_holdout, check_select, free_run_selection
 from .registry import _METHODS, get_method, method_names, register_method  # noqa: F401  (_METHODS: re-exported)
 from .results import SelectionResult, t_intervals
 
@@ -93,6 +96,10 @@ def select_structure(
     seed: int | np.random.SeedSequence | None = 0,
     forced: Sequence[int | str | Term] = (),
     cache: FitCache | None = None,
+    select: str = "significance",
+    validation: Sequence[Record] | None = None,
+    holdout: float | None = None,
+    parsimony: float = PARSIMONY,
     **options: Any,
 ) -> SelectionResult:
     """Run structure detection ``method`` on ``design``.
@@ -116,6 +123,17 @@ def select_structure(
         Cold fits to share with other calls on the same design (e.g. the methods of one Monte-Carlo
         realization: pass them one cache).  Default: a fresh cache for this call.  The result does not
         depend on it, only the time.
+    select : {"significance", "free_run"}, default "significance"
+        Which model the method returns: the one its own significance decisions end at, or the model on
+        its path (the nested models it visits) whose free run fits the validation data best
+        (:mod:`narmax.selection.free_run`).
+    validation : sequence of Record, optional
+        ``select="free_run"``: the validation records (same coordinates as the design's records).
+    holdout : float, optional
+        ``select="free_run"``: the fraction of every identification record held out for scoring (default
+        0.25 when ``validation`` is not given; given with ``validation``, the hold-out is used instead).
+    parsimony : float, default 0.02
+        ``select="free_run"``: the smallest model within this relative free-run RMSE of the best is kept.
     **options
         Method-specific options (see ``docs/selection.md``); unknown names raise
         :class:`~narmax.errors.ParameterError`.
@@ -127,13 +145,24 @@ def select_structure(
     alpha = check_alpha(alpha)
     func = get_method(method)
     forced_idx = resolve_forced(design, forced)
+    check_select(select)
+    if select == "significance" and (validation is not None or holdout is not None):
+        raise ParameterError("validation and holdout are options of select='free_run'")
+    if holdout is not None:
+        check_holdout(holdout)
     cache = FitCache() if cache is None else cache
     t0 = time.perf_counter()
     simulation = options.get("estimator") == "simulation"
     with single_threaded_blas():
-        result = func(
-            design, alpha=alpha, n_bootstrap=n_bootstrap, seed=seed, forced=forced_idx, cache=cache, **options
-        )
+        if select == "free_run":
+            run = functools.partial(func, alpha=alpha, n_bootstrap=n_bootstrap, seed=seed, forced=forced_idx)
+            result = free_run_selection(design, method, run, options, alpha=alpha, validation=validation,
+                                        holdout=holdout, parsimony=parsimony, cache=cache)
+        else:
+            result = func(
+                design, alpha=alpha, n_bootstrap=n_bootstrap, seed=seed, forced=forced_idx, cache=cache, **options
+            )
+            result.info.details.setdefault("select", "significance")
         if simulation and result.fit.estimator != "simulation":
             result = _simulation_estimate(design, result, alpha)
     result.info.elapsed_s = time.perf_counter() - t0

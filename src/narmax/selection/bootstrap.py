@@ -44,7 +44,9 @@ residual_scale : {"rescaled", "centered", "raw"}, default "rescaled"
 block_rows : int, default 0 (automatic)
     Rows per block of the replicate product.
 correction, removal, reentry, preselect, min_rows_per_term, preselect_criterion, step_tol
-    As for the t test (:mod:`narmax.selection.ttest`; ``removal`` defaults to ``"all"``).
+    As for the t test (:mod:`narmax.selection.ttest`; ``removal`` defaults to ``"joint"``: the joint test
+    uses the covariance of the B replicates, Hotelling's T² against F(q, B − q), for sets of up to B/2 terms,
+    the estimator's covariance against F(q, N − k) for larger ones).
 max_iter, tol, residuals, estimator
     Estimation options.
 """
@@ -269,7 +271,17 @@ class BootstrapTester:
             distance=distance,
             extra={"boot_z": zval, "asl": asl, "boot_mean": ts.mean(axis=1)},
             interval="bootstrap_percentile",
+            covariance=np.atleast_2d(np.cov(ts)),
+            joint_dof=float(self.n_bootstrap),
+            joint_kind="bootstrap_hotelling",
+            fallback=lambda: self._analytic_covariance(fit, precise),
         )
+
+    def _analytic_covariance(self, fit: SubModelFit, precise: bool) -> tuple[np.ndarray, float]:
+        """The estimator's covariance of ``fit`` (linearised ELS / prediction error) and its dof."""
+        if precise and self.noise_regressors == "linearized":
+            return fit.asymptotic_unscaled_covariance(self.fitter) * fit.sigma2, float(fit.dof)
+        return fit.unscaled_covariance() * fit.sigma2, float(fit.dof)
 
     def _refit_replicates(self, fit: SubModelFit, e: np.ndarray) -> np.ndarray:
         """Model-based replicates: simulate the fitted model driven by resampled residuals, re-run ELS.

@@ -6,8 +6,10 @@ zero, it/they were removed from the model.  Next, the reduced model parameters a
 updated and tested again until convergence."
 
 The driver is method-agnostic: a *tester* turns a fitted sub-model into per-term significance
-decisions (:class:`Significance`); :func:`backward_elimination` removes every insignificant term
-(``removal="all"``, default) or only the least significant one (``removal="least"``), re-estimates
+decisions (:class:`Significance`); :func:`backward_elimination` removes the individually insignificant
+terms together if they are jointly insignificant, else the largest jointly insignificant part of them
+(``removal="joint"``, default; :func:`joint_removal`), or every insignificant term at once
+(``removal="all"``), or only the least significant one (``removal="least"``), re-estimates
 the reduced model warm-started from the previous step, offers removed terms re-entry, and repeats
 until every remaining term is significant.  Every step is recorded as a
 :class:`~narmax.selection.results.HistoryStep`.
@@ -48,7 +50,17 @@ __all__ = [
     "constant_column",
     "step_tolerance",
     "DECISION_MARGIN",
+    "REMOVALS",
+    "JointTest",
+    "joint_test",
+    "joint_removal",
+    "JOINT_KEEP_MAX",
+    "explained_variance",
+    "collapse_warning",
 ]
+
+REMOVALS = ("joint", "all", "least")
+"""Values of the ``removal`` option of the backward-elimination methods (the first is the default)."""
 
 
 @dataclass
@@ -74,6 +86,16 @@ class Significance:
         Further per-term statistics for the result.
     interval : {"t", "bootstrap_percentile"}
         Kind of the reported intervals.
+    covariance : ndarray or None
+        P̂ of the coefficients for joint tests (:func:`joint_test`); None: the tester gives none.
+    joint_dof : float or None
+        Denominator degrees of freedom of the joint test (N − k), or the number of replicates B with
+        ``joint_kind="bootstrap_hotelling"``.
+    joint_kind : {"wald_f", "bootstrap_hotelling"}
+        Reference distribution of the joint test.
+    fallback : callable or None
+        ``() -> (P̂, N − k)``: the estimator's covariance, used by a bootstrap joint test of more than B/2
+        terms (whose replicate covariance is too noisy to invert).
     """
 
     order: np.ndarray
@@ -86,6 +108,199 @@ class Significance:
     distance: np.ndarray
     extra: dict[str, np.ndarray] = field(default_factory=dict)
     interval: str = "t"
+    covariance: np.ndarray | None = None
+    joint_dof: float | None = None
+    joint_kind: str = "wald_f"
+    fallback: Callable[[], tuple[np.ndarray, float]] | None = None
+
+
+@dataclass
+class JointTest:
+    """A joint (Wald) test that a set of coefficients is zero.
+
+    Attributes
+    ----------
+    terms : list of str
+        The tested terms.
+    statistic : float
+        The F-scaled statistic (W/q for ``wald_f``; (B − q)/(q(B − 1))·W for ``bootstrap_hotelling``).
+    df : tuple of float
+        Numerator and denominator degrees of freedom of its F reference.
+    p_value : float
+    kind : {"wald_f", "bootstrap_hotelling"}
+        How the covariance was obtained: the estimator's (t test) or the bootstrap replicates'.
+    """
+
+    terms: list[str]
+    statistic: float
+    df: tuple[float, float]
+    p_value: float
+    kind: str
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON form (the ``joint`` entry of a history step)."""
+        return {"terms": list(self.terms), "statistic": float(self.statistic), "df": [float(d) for d in self.df],
+                "p_value": float(self.p_value), "kind": self.kind}
+
+
+def joint_test(sig: Significance, idx: np.ndarray, theta: np.ndarray, names: Sequence[str] = ()) -> JointTest | None:
+    """Wald test θ_Sᵀ P_SS⁻¹ θ_S of the coefficients ``idx`` (positions in the fit) against F.
+
+    ``sig.covariance`` is P̂ (the t test's ELS / estimator covariance, or the covariance of the bootstrap
+    replicates).  With the estimator's covariance W/q is referred to F(q, N − k); with the bootstrap
+    replicates' covariance estimated from B replicates, Hotelling's T²: (B − q)/(q(B − 1))·W ~ F(q, B − q),
+    for sets of at most B/2 terms; larger sets are tested with ``sig.fallback`` (the estimator's covariance).
+    Directions P̂_SS cannot resolve (eigenvalues below 1e-12 of the largest) are left out of W and q.
+
+    Parameters
+    ----------
+    sig : Significance
+        Test of the fit (must carry ``covariance``).
+    idx : ndarray of int
+        Positions of the tested terms among the fit's coefficients.
+    theta : ndarray
+        The fit's coefficients.
+    names : sequence of str, optional
+        Names of the tested terms (recorded).
+
+    Returns
+    -------
+    JointTest or None
+        None when the tester gives no covariance.
+    """
+    if sig.covariance is None or idx.size == 0:
+        return None
+    idx = np.asarray(idx, dtype=int)
+    p = np.asarray(sig.covariance, dtype=float)[np.ix_(idx, idx)]
+    th = np.asarray(theta, dtype=float)[idx]
+    if not (np.all(np.isfinite(p)) and np.all(np.isfinite(th))):
+        return None
+    # scale to unit diagonal before the eigen-decomposition (the coefficients may differ by orders of magnitude)
+    d = np.sqrt(np.clip(np.diag(p), 0.0, None))
+    d = np.where(d > 0, d, 1.0)
+    w_, v_ = np.linalg.eigh(p / np.outer(d, d))
+    keep = w_ > 1e-12 * max(float(w_.max()), np.finfo(float).tiny)
+    q = int(keep.sum())
+    if q == 0:
+        return None
+    proj = v_[:, keep].T @ (th / d)
+    wald = float(np.sum(proj * proj / w_[keep]))
+    if sig.joint_kind == "bootstrap_hotelling" and 2 * idx.size > float(sig.joint_dof or 0.0):
+        if sig.fallback is None:
+            return None
+        cov, dof = sig.fallback()
+        alt = Significance(sig.order, sig.significant, sig.statistic, sig.statistic_name, sig.std_errors,
+                           sig.ci_low, sig.ci_high, sig.distance, covariance=cov, joint_dof=dof)
+        return joint_test(alt, idx, theta, names)
+    if sig.joint_kind == "bootstrap_hotelling":
+        b = float(sig.joint_dof or 0.0)
+        df2 = b - q
+        fval = wald * df2 / (q * (b - 1.0))
+    else:
+        df2 = float(sig.joint_dof or 1.0)
+        fval = wald / q
+    pval = float(stats.f.sf(fval, q, df2)) if df2 > 0 else 0.0
+    return JointTest([str(names[i]) for i in idx] if len(names) else [], fval, (float(q), float(df2)), pval,
+                     sig.joint_kind)
+
+
+JOINT_KEEP_MAX = 8
+"""At most this many terms of a jointly significant set are kept back by the greedy search of
+:func:`joint_removal` before it falls back to the longest jointly insignificant prefix."""
+
+
+def joint_removal(
+    sig: Significance, cand: np.ndarray, theta: np.ndarray, level: float, names: Sequence[str] = ()
+) -> tuple[np.ndarray, JointTest | None]:
+    """The terms of ``cand`` that ``removal="joint"`` removes, and the joint test that decided it.
+
+    ``cand`` holds the positions of the individually insignificant terms.  If they are jointly
+    insignificant at ``level`` (Wald test, :func:`joint_test`) they are removed together, as with
+    ``removal="all"``.  Otherwise the terms that carry the joint significance are kept back greedily — each
+    time the term whose exclusion from the tested set raises the joint p value the most — until the rest is
+    jointly insignificant, and the rest is removed.  A collinear group of individually insignificant terms
+    with a real effect (AR lags at a high sampling rate, a slowly varying input's lags, an offset and its
+    proxies) so keeps a representative — in a collinear polynomial set, the term with the real effect,
+    whose substitutes leave with the rest — instead of being removed whole.  When more than
+    :data:`JOINT_KEEP_MAX` terms would have to be kept back, the longest jointly insignificant prefix of
+    the least-significant-first order is removed instead (bisection on its length), at least the least
+    significant term.  Without a covariance every term of ``cand`` goes, as with ``removal="all"``.
+
+    Returns
+    -------
+    drop : ndarray of int
+        Positions to remove, least significant first.
+    test : JointTest or None
+        The joint test of the removed set (None for a single removed term or without a covariance).
+    """
+    order = cand[np.argsort(sig.order[cand], kind="stable")]
+    if order.size <= 1:
+        return order, None
+    whole = joint_test(sig, order, theta, names)
+    if whole is None:
+        return order, None
+    if whole.p_value >= level:
+        return order, whole
+    rest = list(order)
+    for _ in range(min(JOINT_KEEP_MAX, order.size - 1)):
+        best_p, best_i, best_t = -1.0, None, None
+        for i in range(len(rest)):
+            trial = np.array(rest[:i] + rest[i + 1 :])
+            t = joint_test(sig, trial, theta, names)
+            p = -1.0 if t is None else t.p_value
+            if p > best_p:
+                best_p, best_i, best_t = p, i, t
+        if best_i is None:
+            break
+        rest.pop(best_i)
+        if best_p >= level:
+            drop = np.array(rest)
+            drop = drop[np.argsort(sig.order[drop], kind="stable")]
+            return drop, (best_t if drop.size > 1 else None)
+    lo, hi = 1, order.size  # prefix lo is removable (individually insignificant), prefix hi is not
+    best: JointTest | None = None
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        t = joint_test(sig, order[:mid], theta, names)
+        if t is not None and t.p_value >= level:
+            lo, best = mid, t
+        else:
+            hi = mid
+    return order[:lo], best
+
+
+def explained_variance(fit: SubModelFit, target: np.ndarray) -> float:
+    """One-step R² = 1 − RSS/Σ(z − z̄)² of a fit (its criterion's rows)."""
+    zc = target - target.mean()
+    tss = float(zc @ zc)
+    if not tss > 0:
+        return 0.0
+    return 1.0 - float(fit.rss) / tss
+
+
+def collapse_warning(
+    method: str, start: SubModelFit, final: SubModelFit, target: np.ndarray, level: float
+) -> str | None:
+    """A message when elimination lost most of the variance the starting model explained, else None.
+
+    Collapse: the final model's one-step R² is below half the starting model's, and the loss is
+    significant — the partial F test of all removed terms together, (ΔRSS/Δk)/(RSS_start/dof_start),
+    has a p value below ``level`` (so a pure-noise record, whose starting model explains nothing
+    significant, is not flagged).
+    """
+    r0, r1 = explained_variance(start, target), explained_variance(final, target)
+    if not (r0 > 0 and r1 < 0.5 * r0):
+        return None
+    dk = start.k - final.k
+    if dk <= 0 or start.dof < 1:
+        return None
+    fval = ((final.rss - start.rss) / dk) / max(start.rss / start.dof, np.finfo(float).tiny)
+    pval = float(stats.f.sf(fval, dk, start.dof))
+    if pval >= level:
+        return None
+    return (f"{method}: elimination lost most of the explained variance: one-step R² {r0:.3f} of the starting "
+            f"model ({start.k} terms) fell to {r1:.3f} ({final.k} terms), a significant loss (partial F p = "
+            f"{pval:.2g}); the removed terms were jointly significant — try removal='joint' or select='free_run'")
 
 
 Tester = Callable[..., Significance]
@@ -113,6 +328,10 @@ class EliminationOutcome:
         Removal and re-entry steps.
     emptied : bool
         Elimination removed every term.
+    start_fit : SubsetFit or PemFit or None
+        The first fit (of the starting model), for the collapse check.
+    path : list of list of int
+        The columns of every model tested, in order (the elimination path).
     """
 
     fit: SubModelFit
@@ -121,6 +340,8 @@ class EliminationOutcome:
     els_iterations: int
     steps: int
     emptied: bool
+    start_fit: SubModelFit | None = None
+    path: list[list[int]] = field(default_factory=list)
 
 
 def constant_column(design: Design) -> int | None:
@@ -190,8 +411,9 @@ def backward_elimination(
         ``tester(fit) -> Significance``.
     forced : sequence of int
         Columns never removed.
-    removal : {"all", "least"}
-        Remove every insignificant term per step, or only the least significant one.
+    removal : {"joint", "all", "least"}
+        Remove the insignificant terms that are jointly insignificant (:func:`joint_removal`), every
+        insignificant term per step, or only the least significant one.
     els_options : dict
         ``max_iter``, ``tol`` (and ``warn``) of the fits; the final model and every
         decision near the boundary use ``tol``.
@@ -214,8 +436,8 @@ def backward_elimination(
     EliminationOutcome
         The final fit is converged to ``tol`` and every remaining term passed its test on it.
     """
-    if removal not in ("least", "all"):
-        raise ParameterError(f"removal must be 'least' or 'all'; got {removal!r}")
+    if removal not in REMOVALS:
+        raise ParameterError(f"removal must be one of {', '.join(map(repr, REMOVALS))}; got {removal!r}")
     forced_set = set(int(f) for f in forced)
     active = sorted(set(int(c) for c in start) | forced_set)
     names = fitter.names
@@ -229,11 +451,18 @@ def backward_elimination(
     step = 0
     emptied = False
 
-    def choose(sig: Significance, cand: np.ndarray) -> np.ndarray:
+    joint_of: dict[int, JointTest | None] = {}
+
+    def choose(sig: Significance, cand: np.ndarray, fit: SubModelFit) -> np.ndarray:
+        joint_of.clear()
         if cand.size == 0:
             return cand
         if removal == "least":
             return np.array([cand[np.argmin(sig.order[cand])]])
+        if removal == "joint":
+            drop, test = joint_removal(sig, cand, fit.theta, level, [names[int(c)] for c in fit.cols])
+            joint_of[id(sig)] = test
+            return drop
         return cand[np.argsort(sig.order[cand])]
 
     def removable(fit: SubModelFit, sig: Significance) -> np.ndarray:
@@ -242,6 +471,8 @@ def backward_elimination(
 
     pool = sorted(set(int(c) for c in start) | forced_set)
     visited: set[frozenset[int]] = set()
+    fits_seen: list[list[int]] = []
+    first_fit: SubModelFit | None = None
     n_reentries = 0
 
     def try_reentry(fit: SubModelFit, eps_now: np.ndarray | None):
@@ -275,17 +506,20 @@ def backward_elimination(
         # decision that is kept is re-taken below on a precise fit with the full statistics
         sig = tester(fit, precise=not loose_fit)
         cand = removable(fit, sig)
-        drop = choose(sig, cand)
-        if loose_fit and removal == "all" and drop.size:
+        if loose_fit and removal != "least" and cand.size:
             # remove now what is clearly insignificant; borderline terms wait for a precise fit
-            drop = drop[sig.distance[drop] <= -DECISION_MARGIN]
+            cand = cand[sig.distance[cand] <= -DECISION_MARGIN]
+        drop = choose(sig, cand, fit)
         if loose_fit and (drop.size == 0 or np.any(sig.distance[drop] > -DECISION_MARGIN)):
             fit = fitter.els(active, initial_errors=eps, **els_options)
             total_iter += fit.iterations
             eps = fit.prediction_errors
             sig = tester(fit)
             cand = removable(fit, sig)
-            drop = choose(sig, cand)
+            drop = choose(sig, cand, fit)
+        if step == 0:
+            first_fit = fit
+        fits_seen.append([int(c) for c in fit.cols])
         visited.add(frozenset(active))
         if reentry == "step" or (reentry == "final" and drop.size == 0):
             got = try_reentry(fit, eps) if step else None
@@ -315,6 +549,7 @@ def backward_elimination(
         cols = fit.cols
         removed = [int(cols[i]) for i in drop]
         keep = [int(c) for c in cols if int(c) not in removed]
+        jt = joint_of.get(id(sig))
         history.append(
             HistoryStep(
                 step=step,
@@ -324,6 +559,7 @@ def backward_elimination(
                 statistic_name=sig.statistic_name,
                 n_terms=len(keep),
                 els_iterations=int(fit.iterations),
+                joint=None if jt is None else jt.to_dict(),
             )
         )
         active = keep
@@ -334,7 +570,7 @@ def backward_elimination(
     if emptied:
         fit = fitter.ls([])
         sig = tester(fit)
-    return EliminationOutcome(fit, sig, history, total_iter, step, emptied)
+    return EliminationOutcome(fit, sig, history, total_iter, step, emptied, first_fit, fits_seen)
 
 
 def run_backward(
@@ -387,7 +623,7 @@ def run_backward(
     SelectionResult
     """
     correction = opts.get("correction", "bonferroni", choices=CORRECTIONS)
-    removal = opts.get("removal", "all", choices=("all", "least"))
+    removal = opts.get("removal", REMOVALS[0], choices=REMOVALS)
     reentry = opts.get("reentry", "final", choices=("final", "step", "never"))
     preselect = opts.get("preselect", preselect_default, choices=("auto", "always", "never"))
     min_rows = opts.get("min_rows_per_term", 10.0, kind=float)
@@ -396,6 +632,7 @@ def run_backward(
     step_tol = opts.get("step_tol", None)
     if step_tol is not None:
         step_tol = float(step_tol)
+    record_path = bool(opts.get("record_path", False, choices=(False, True)))
     els_kw = opts.els()
     fitter = opts.fitter(design, els_kw, cache)
     m = design.p - len(forced)
@@ -453,6 +690,11 @@ def run_backward(
         outcome = backward_elimination(fitter, preselected, **elimination)
     history.extend(outcome.history)
     fit = outcome.fit
+    if outcome.start_fit is not None and not outcome.emptied:
+        msg = collapse_warning(method, outcome.start_fit, fit, fitter.design.target, alpha)
+        if msg is not None:
+            warnings.warn(msg, SelectionWarning, stacklevel=4)
+            warn_list.append(msg)
     if outcome.emptied:
         final_cols = fallback_model(fitter, forced, method, warn_list)
         fit = fitter.els(final_cols, initial_errors=None, **els_kw)
@@ -481,7 +723,41 @@ def run_backward(
     }
     details.update(tester.info() if hasattr(tester, "info") else {})
     info = SelectionInfo(alpha=alpha, warnings=warn_list, details=details)
-    return finish_result(method, fitter, fit, sig, history, info)
+    result = finish_result(method, fitter, fit, sig, history, info)
+    if record_path:
+        result.path = [*outcome.path, *continue_path(fitter, fit, forced, step_kw)]
+    return result
+
+
+def continue_path(
+    fitter: SubsetFitter, fit: SubModelFit, forced: Sequence[int], els_options: dict[str, Any]
+) -> list[list[int]]:
+    """The models below a final one: remove the free term of smallest |θ|/se, refit, down to one term.
+
+    Used to extend an elimination path past the significance stop for selection by free-run fit
+    (``select="free_run"``): significance at large N keeps every term the data support, and the model that
+    simulates best may be smaller.  The standard errors are the fit's own (no bootstrap).
+    """
+    forced_set = {int(f) for f in forced}
+    out: list[list[int]] = []
+    cols = [int(c) for c in fit.cols]
+    prev = fit
+    floor = max(len(forced_set), 1)
+    while len(cols) > floor:
+        free = [i for i, c in enumerate(prev.cols) if int(c) not in forced_set]
+        if not free:
+            break
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z = np.abs(prev.theta) / prev.std_errors()
+        z = np.nan_to_num(z, nan=0.0, posinf=np.inf)
+        i = min(free, key=lambda j: z[j])
+        cols = [int(c) for c in prev.cols if int(c) != int(prev.cols[i])]
+        try:
+            prev = fitter.els(cols, initial_errors=prev.prediction_errors, start=prev, **els_options)
+        except (RankDeficientError, np.linalg.LinAlgError):
+            break
+        out.append(cols)
+    return out
 
 
 def finish_result(

@@ -30,7 +30,7 @@ from .registry import register_method
 from .results import HistoryStep, SelectionInfo, SelectionResult
 from .ttest import t_test_significance
 
-__all__ = ["frols_method"]
+__all__ = ["frols_method", "forward_prefixes", "PATH_TERMS_MIN"]
 
 
 @register_method("frols")
@@ -47,6 +47,7 @@ def frols_method(
         max_terms = int(max_terms)
     min_rows = opts.get("min_rows_per_term", 10.0, kind=float)
     noise_passes = opts.get("noise_passes", 4, kind=int)
+    record_path = bool(opts.get("record_path", False, choices=(False, True)))
     els_kw = opts.els()
     opts.finish()
     fitter = opts.fitter(design, els_kw, cache)
@@ -90,4 +91,18 @@ def frols_method(
         },
     )
     sig.extra["err"] = np.array([err_of.get(int(c), float("nan")) for c in fit.cols])
-    return finish_result("frols", fitter, fit, sig, history, info)
+    result = finish_result("frols", fitter, fit, sig, history, info)
+    if record_path:
+        result.path = forward_prefixes(path.order, len(sel), len(forced))
+    return result
+
+
+PATH_TERMS_MIN = 40
+"""A forward path recorded for ``select="free_run"`` is scored up to max(PATH_TERMS_MIN, 2 × the selected
+size) terms (or its end)."""
+
+
+def forward_prefixes(order: list[int], selected: int, n_forced: int) -> list[list[int]]:
+    """The nested models of a forward path: its first k columns for k = 1 … max(40, 2 × selected)."""
+    cap = min(len(order), max(PATH_TERMS_MIN, 2 * selected))
+    return [sorted(int(c) for c in order[:k]) for k in range(max(n_forced, 1), cap + 1)]

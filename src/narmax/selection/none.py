@@ -28,6 +28,7 @@ def no_selection(
 ) -> SelectionResult:
     """Estimate the whole candidate set (see the module docstring for the options)."""
     opts = OptionParser("none", options)
+    record_path = bool(opts.get("record_path", False, choices=(False, True)))
     kw = opts.els()
     opts.finish()
     estimator = kw.pop("estimator")
@@ -45,4 +46,7 @@ def no_selection(
         pem_iterations=fit.pem_iterations,
         els_converged=fit.converged,
     )
-    return SelectionResult("none", fit.columns, fit, se, lo, hi, [], info)
+    result = SelectionResult("none", fit.columns, fit, se, lo, hi, [], info)
+    if record_path:
+        result.path = [[int(c) for c in fit.columns]]
+    return result

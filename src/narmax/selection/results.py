@@ -53,6 +53,10 @@ class HistoryStep:
         ELS refits of the fit the decision was taken on (stepwise: cumulative).
     threshold : float or None
         The critical value the statistic was compared with (stepwise only).
+    joint : dict or None
+        ``removal="joint"``: the joint Wald test of the removed terms (or of the rejected set of all
+        individually insignificant terms when only part of it was removed) — ``terms``, ``statistic``,
+        ``df``, ``p_value``, ``kind`` (:class:`~narmax.selection.elimination.JointTest`).
     """
 
     step: int
@@ -64,6 +68,7 @@ class HistoryStep:
     n_terms: int = 0
     els_iterations: int = 0
     threshold: float | None = None
+    joint: dict[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The step as the JSON of ``narmax fit`` writes it (contract §4 ``history``)."""
@@ -79,6 +84,8 @@ class HistoryStep:
             out["threshold"] = self.threshold
         out["n_terms"] = self.n_terms
         out["els_iterations"] = self.els_iterations
+        if self.joint is not None:
+            out["joint"] = dict(self.joint)
         return out
 
 
@@ -197,6 +204,9 @@ class SelectionResult:
     interval : {"t", "bootstrap_percentile"}
         Kind of ``ci_low`` / ``ci_high`` (and of ``std_errors``: bootstrap standard errors with
         ``"bootstrap_percentile"``).
+    path : list of list of int
+        The nested models the method visited (design columns), in order — filled when the method is
+        asked to record it (``record_path=True``, as ``select="free_run"`` does), else empty.
     """
 
     method: str
@@ -209,6 +219,7 @@ class SelectionResult:
     info: SelectionInfo = field(default_factory=SelectionInfo)
     statistics: dict[str, np.ndarray] = field(default_factory=dict)
     interval: str = "t"
+    path: list[list[int]] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         if not isinstance(self.info, SelectionInfo):

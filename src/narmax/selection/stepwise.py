@@ -164,6 +164,7 @@ def stepwise_method(
     a_out = check_alpha(opts.get("alpha_out", alpha), "alpha_out")
     correction = opts.get("correction", "bonferroni", choices=CORRECTIONS)
     max_steps = opts.get("max_steps", None)
+    record_path = bool(opts.get("record_path", False, choices=(False, True)))
     els_kw = opts.els()
     opts.finish()
     warn_list: list[str] = []
@@ -212,7 +213,10 @@ def stepwise_method(
     stopped = "no candidate reaches F_in"
     n_steps = 0
 
+    visited_path: list[list[int]] = []
+
     def record(action: str, col: int, fval: float, thresh: float) -> None:
+        visited_path.append(list(state.model))
         history.append(
             HistoryStep(
                 step=len(history) + 1,
@@ -316,4 +320,7 @@ def stepwise_method(
             "els_iterations_total": int(state.iterations + fit.iterations),
         },
     )
-    return finish_result("stepwise", fitter, fit, sig, history, info)
+    result = finish_result("stepwise", fitter, fit, sig, history, info)
+    if record_path:
+        result.path = [m for m in visited_path if m]
+    return result

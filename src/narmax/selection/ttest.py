@@ -16,8 +16,11 @@ covariance : {"els", "ls"}, default "els"
     Eqs. 9–10.
 correction : {"bonferroni", "none"}, default "bonferroni"
     Per-term level ``alpha / m`` (``m`` candidates open to selection) or ``alpha``.
-removal : {"all", "least"}, default "all"
-    Remove every insignificant term per step, or only the least significant one.
+removal : {"joint", "all", "least"}, default "joint"
+    Remove the individually insignificant terms if they are jointly insignificant (a Wald test on P̂ at the
+    per-term level), else the largest jointly insignificant part of them, least significant first
+    (:func:`~narmax.selection.elimination.joint_removal`); every insignificant term per step; or only the
+    least significant one.
 reentry : {"final", "step", "never"}, default "final"
     Re-entry of removed terms (see :func:`~narmax.selection.elimination.backward_elimination`).
 preselect : {"auto", "never", "always"}, default "auto" (``"always"`` for ``frols+ttest``)
@@ -74,10 +77,10 @@ def t_test_significance(
         z = np.zeros(0)
         return Significance(z, np.zeros(0, bool), z, "p_value", z, z, z, z, {"t": z, "p_value": z})
     if covariance == "els" and fitter is not None:
-        var = np.diag(fit.asymptotic_unscaled_covariance(fitter)) * fit.sigma2
-        se = np.sqrt(np.clip(var, 0.0, None))
+        cov = fit.asymptotic_unscaled_covariance(fitter) * fit.sigma2
     else:
-        se = fit.std_errors()
+        cov = fit.unscaled_covariance() * fit.sigma2
+    se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     st = t_statistics(fit.theta, se, fit.dof, alpha)
     crit = t_critical(level, fit.dof)
     return Significance(
@@ -90,6 +93,8 @@ def t_test_significance(
         ci_high=st.ci_high,
         distance=np.abs(st.t_values) - crit,
         extra={"t": st.t_values, "p_value": st.p_values},
+        covariance=cov,
+        joint_dof=float(fit.dof),
     )
 
 

@@ -62,7 +62,9 @@ def run_demo(out_dir: str | Path, *, n: int = 20000, snr_db: float = 10.0, seed:
     ident = system.simulate(n, snr_db, seed)
     valid = system.simulate(n, snr_db, seed + 1_000_003)  # independent input and noise
     truth = system.narmax_truth()
-    est = NarmaxRegressor(candidates=PAPER_CANDIDATES, method=method, n_bootstrap=n_bootstrap, seed=seed)
+    # the demo compares the detected structure with the truth: the method's significance choice
+    est = NarmaxRegressor(candidates=PAPER_CANDIDATES, method=method, n_bootstrap=n_bootstrap, seed=seed,
+                          select="significance")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         est.fit([ident.to_record()])

@@ -59,6 +59,7 @@ def run_combination(task: Mapping[str, Any]) -> dict[str, Any]:
         max_iter=task["max_iter"],
         tol=task["tol"],
         method_options=dict(task.get("method_options") or {}) or None,
+        select="significance",  # the scale search ranks the grid by cross-validated fit itself
     )
     with warnings.catch_warnings(record=True) as caught, single_threaded_blas():
         warnings.simplefilter("always")

@@ -1,0 +1,393 @@
+"""Selection validated by simulation: keep the model on the method's path whose free run fits validation data best.
+
+``select_structure(design, method, select="free_run", validation=..., holdout=...)`` runs the method with
+``record_path=True``: it records the nested models it visits — the elimination path (continued past the
+significance stop by removing the least significant term one at a time), the forward path of FROLS (its
+first k terms for k up to max(40, 2 × the selected size)), the models stepwise regression passes through.
+Every model on the path is estimated on the selection data (the method's own one-step estimator; with
+``estimator="simulation"`` re-estimated by simulation error first) and scored by its free-run RMSE on the
+validation records, each free run started from an estimated initial state
+(:func:`narmax.estimation.estimate_initial_state`, as every reported figure is).  A free run that is not
+finite or leaves the bounded band (:func:`narmax.metrics.free_run_band`) counts as diverged and is never
+chosen.
+
+**Parsimony.**  Among the bounded models, the smallest whose free-run RMSE is within ``parsimony``
+(default 2 %) of the best is kept (ties: the lower RMSE).  A standard error of a free-run RMSE is not
+available (the errors are strongly autocorrelated), so the tolerance is relative and documented instead.
+
+**Validation data.**  ``validation`` records when given (the ``--validation`` file, the ``--split`` part);
+otherwise the last ``holdout`` fraction (default 25 %) of every identification record is held out: the
+method runs on the first parts, the path is scored on the held-out parts, and the chosen structure is
+re-estimated on all identification data.  The chosen model is always re-estimated on the whole design, its
+intervals are t intervals of that estimate (``interval="t"``).
+
+This is the paper's Sec. VII cross-validated percent fit, generalised from the scale grid to a method's path.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..data import Record
+from ..errors import DataError, NarmaxError, ParameterError
+from ..estimation import SubsetFitter
+from ..estimation.lstsq import lstsq_qr
+from ..estimation.simulation import estimate_initial_state, simulation_fit
+from ..metrics import free_run_band, leaves_band, vaf
+from ..recursion import free_run_record
+from ..regressors import Design
+from .elimination import finish_result
+from .results import SelectionResult, SelectionWarning
+from .ttest import t_test_significance
+
+__all__ = [
+    "SELECT",
+    "DEFAULT_HOLDOUT",
+    "PARSIMONY",
+    "MIN_HOLDOUT_SAMPLES",
+    "PathScore",
+    "check_select",
+    "check_holdout",
+    "holdout_split",
+    "holdout_possible",
+    "score_free_run",
+    "choose_on_path",
+    "free_run_selection",
+]
+
+SELECT = ("significance", "free_run")
+"""Selection rules: the method's own significance decisions, or the free-run fit on validation data."""
+
+DEFAULT_HOLDOUT = 0.25
+"""Fraction of every identification record held out for scoring when no validation data is given."""
+
+PARSIMONY = 0.02
+"""Relative free-run RMSE tolerance of the parsimony rule (the smallest model within 2 % of the best)."""
+
+MIN_HOLDOUT_SAMPLES = 200
+"""``select="auto"`` of the estimator uses the free run only when every held-out part has at least
+max(MIN_HOLDOUT_SAMPLES, 20 × the largest lag) samples."""
+
+
+def check_select(select: str) -> str:
+    """Validate a ``select`` value (one of :data:`SELECT`)."""
+    if not isinstance(select, str) or select not in SELECT:
+        raise ParameterError(f"select must be one of {', '.join(SELECT)}; got {select!r}")
+    return select
+
+
+def check_holdout(holdout: float) -> float:
+    """Validate a hold-out fraction: a number strictly between 0 and 1."""
+    if isinstance(holdout, bool) or not isinstance(holdout, int | float | np.integer | np.floating):
+        raise ParameterError(f"holdout must be a fraction in (0, 1); got {holdout!r}")
+    h = float(holdout)
+    if not (0.0 < h < 1.0):
+        raise ParameterError(f"holdout must be a fraction in (0, 1); got {holdout!r}")
+    return h
+
+
+def holdout_possible(records: Sequence[Record], holdout: float, max_lag: int) -> bool:
+    """Whether every record's held-out part has at least max(MIN_HOLDOUT_SAMPLES, 20·max_lag) samples."""
+    need = max(MIN_HOLDOUT_SAMPLES, 20 * max_lag)
+    return all(r.n_samples - _cut(r.n_samples, holdout) >= need for r in records)
+
+
+def _cut(n: int, holdout: float) -> int:
+    return int(round(n * (1.0 - holdout)))
+
+
+def holdout_split(records: Sequence[Record], holdout: float, max_lag: int) -> tuple[list[Record], list[Record]]:
+    """First ``1 − holdout`` and last ``holdout`` of every record.
+
+    Raises
+    ------
+    DataError
+        If a part does not leave at least 2 samples after the ``max_lag`` warm-up.
+    """
+    h = check_holdout(holdout)
+    first, last = [], []
+    for i, r in enumerate(records):
+        cut = _cut(r.n_samples, h)
+        which = "the data" if len(records) == 1 else f"record {i + 1} of {len(records)}"
+        for part, n in (("identification part", cut), ("held-out part", r.n_samples - cut)):
+            if n < max_lag + 2:
+                raise DataError(f"holding out {h:g} of {which} ({r.n_samples} samples) leaves a {part} of {n} "
+                                f"sample(s); the candidate set reaches back {max_lag}, so it needs at least "
+                                f"{max_lag + 2}")
+        first.append(r.slice(0, cut))
+        last.append(r.slice(cut))
+    return first, last
+
+
+@dataclass
+class PathScore:
+    """One model on the path and its free-run fit on the validation data.
+
+    Attributes
+    ----------
+    cols : list of int
+        Design columns.
+    rmse : float
+        Free-run RMSE (inf when diverged).
+    vaf : float
+        Free-run VAF in % (-inf when diverged).
+    diverged : bool
+        The free run was not finite or left the bounded band on some record.
+    theta : ndarray
+        The coefficients it was scored with.
+    estimator : str
+        Their estimator.
+    """
+
+    cols: list[int]
+    rmse: float
+    vaf: float
+    diverged: bool
+    theta: np.ndarray
+    estimator: str
+
+    @property
+    def n_terms(self) -> int:
+        """Model size."""
+        return len(self.cols)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON form: ``n_terms``, ``free_run_rmse``, ``free_run_vaf`` (None when diverged), ``diverged``."""
+        ok = not self.diverged
+        return {"n_terms": self.n_terms, "free_run_rmse": float(self.rmse) if ok else None,
+                "free_run_vaf": float(self.vaf) if ok else None, "diverged": bool(self.diverged)}
+
+
+def score_free_run(terms, theta: np.ndarray, records: Sequence[Record], start: int) -> tuple[float, float, bool]:
+    """Free-run RMSE and VAF of a model on ``records`` (initial state estimated), and whether it diverged.
+
+    Parameters
+    ----------
+    terms : sequence of Term
+        Model terms.
+    theta : ndarray
+        Coefficients.
+    records : sequence of Record
+        Validation records (the same coordinates as the design the model was fitted on).
+    start : int
+        First scored sample of every record (the candidate set's largest lag, the same for every model).
+
+    Returns
+    -------
+    rmse, vaf : float
+        Over all records' samples from ``start`` (inf / -inf when diverged).
+    diverged : bool
+    """
+    band = free_run_band([r.z for r in records])
+    z_all, y_all = [], []
+    for r in records:
+        try:
+            x0, _ = estimate_initial_state(terms, theta, r, start)
+            with np.errstate(all="ignore"):
+                y = free_run_record(terms, theta, r, start, x0)[start:]
+        except (NarmaxError, FloatingPointError, OverflowError, np.linalg.LinAlgError):
+            return math.inf, -math.inf, True
+        if leaves_band(y, band) is not None:
+            return math.inf, -math.inf, True
+        z_all.append(r.z[start:])
+        y_all.append(y)
+    z = np.concatenate(z_all)
+    y = np.concatenate(y_all)
+    e = z - y
+    return float(np.sqrt(np.mean(e * e))), float(vaf(z, y)), False
+
+
+def choose_on_path(scores: Sequence[PathScore], parsimony: float = PARSIMONY) -> int | None:
+    """Index of the chosen model: the smallest bounded one within ``parsimony`` of the best RMSE (None if all diverge)."""
+    ok = [i for i, s in enumerate(scores) if not s.diverged and math.isfinite(s.rmse)]
+    if not ok:
+        return None
+    best = min(scores[i].rmse for i in ok)
+    near = [i for i in ok if scores[i].rmse <= best * (1.0 + parsimony)]
+    return min(near, key=lambda i: (scores[i].n_terms, scores[i].rmse))
+
+
+def _simulation_estimate(design: Design, one_step, previous: tuple[list[int], np.ndarray] | None) -> np.ndarray:
+    """Simulation-error estimate of a path model; starts: the one-step estimate, least squares, and the
+    previous path model's simulation estimate on these columns (zero for new terms, so that a model one
+    term larger than a bounded one starts from a bounded free run)."""
+    cols = np.asarray(one_step.columns, dtype=int)
+    terms = [design.terms[c] for c in cols]
+    alternatives = []
+    proc = np.flatnonzero(~design.noise_mask[cols])
+    if proc.size:
+        try:
+            ls = lstsq_qr(design.matrix(None, cols[proc]), design.target)
+            alt = np.zeros(cols.size)
+            alt[proc] = ls.theta
+            alternatives.append(alt)
+        except (NarmaxError, np.linalg.LinAlgError):
+            pass
+    if previous is not None:
+        where = {c: i for i, c in enumerate(previous[0])}
+        alternatives.append(np.array([previous[1][where[int(c)]] if int(c) in where else 0.0 for c in cols]))
+    try:
+        cov = one_step.covariance()
+    except (np.linalg.LinAlgError, ValueError):
+        cov = None
+    res = simulation_fit(terms, design.records, one_step.theta, start=design.max_lag, initial="estimate",
+                         start_covariance=cov, columns=cols, alternatives=alternatives)
+    return np.asarray(res.theta, dtype=float)
+
+
+def _check_validation(records: Sequence[Record], design: Design) -> list[Record]:
+    out = []
+    for i, r in enumerate(records):
+        if not isinstance(r, Record):
+            raise DataError(f"validation data must be Records; got {type(r).__name__}")
+        if r.n_inputs != design.records[0].n_inputs:
+            raise DataError(f"validation record {i + 1} has {r.n_inputs} input(s); the design has "
+                            f"{design.records[0].n_inputs}")
+        if r.n_samples < design.max_lag + 2:
+            raise DataError(f"validation record {i + 1} has {r.n_samples} sample(s); the candidate set reaches back "
+                            f"{design.max_lag} samples, so scoring a free run needs at least {design.max_lag + 2}")
+        out.append(r)
+    if not out:
+        raise DataError("validation data is empty")
+    return out
+
+
+def free_run_selection(
+    design: Design,
+    method: str,
+    run: Callable[..., SelectionResult],
+    options: dict[str, Any],
+    *,
+    alpha: float,
+    validation: Sequence[Record] | None,
+    holdout: float | None,
+    parsimony: float = PARSIMONY,
+    cache: Any = None,
+) -> SelectionResult:
+    """Run ``method`` recording its path, score the path by free run, re-estimate the chosen model.
+
+    Parameters
+    ----------
+    design : Design
+        Candidate terms and identification records.
+    method : str
+        Method name (recorded).
+    run : callable
+        ``run(design, **options) -> SelectionResult`` of the method (options without ``record_path``).
+    options : dict
+        The method's options (estimation options ``max_iter``, ``tol``, ``residuals``, ``estimator`` read here).
+    alpha : float
+        Level of the reported intervals.
+    validation : sequence of Record, optional
+        Validation records; None holds out ``holdout`` of every identification record.
+    holdout : float, optional
+        Hold-out fraction (default :data:`DEFAULT_HOLDOUT`); given together with ``validation`` it wins
+        (the validation records then stay independent of the selection).
+    parsimony : float, default PARSIMONY
+        Relative RMSE tolerance of the parsimony rule.
+    cache : FitCache, optional
+
+    Returns
+    -------
+    SelectionResult
+        The chosen model re-estimated on all of ``design``; ``info.details`` carries ``select``,
+        ``validation``, ``holdout``, ``parsimony``, ``path`` (n_terms and free-run fit per visited model),
+        ``chosen``, ``significance_terms``.
+    """
+    if not (isinstance(parsimony, int | float) and math.isfinite(parsimony) and parsimony >= 0):
+        raise ParameterError(f"parsimony must be a number >= 0; got {parsimony!r}")
+    if holdout is not None or validation is None:
+        h = check_holdout(DEFAULT_HOLDOUT if holdout is None else holdout)
+        first, held = holdout_split(design.records, h, design.max_lag)
+        sel_design = Design(design.terms, first, max_lag=design.max_lag)
+        val = held
+        source = "holdout"
+    else:
+        h = None
+        val = _check_validation(list(validation), design)
+        sel_design = design
+        source = "validation"
+    estimator = options.get("estimator", "auto")
+    one_step = "auto" if estimator == "simulation" else estimator
+    run_opts = dict(options, record_path=True)
+    if estimator == "simulation":
+        run_opts["estimator"] = one_step
+    res = run(sel_design, cache=cache if sel_design is design else None, **run_opts)
+    els_kw = {"max_iter": int(options.get("max_iter", 50)), "tol": float(options.get("tol", 1e-6))}
+    fitter = SubsetFitter(sel_design, options.get("residuals", "regression"), estimator=one_step,
+                          cache=cache if sel_design is design else None)
+    sig_cols = sorted(int(c) for c in res.selected)
+    path: list[list[int]] = []
+    seen: set[tuple[int, ...]] = set()
+    for cols in [*res.path, sig_cols]:
+        key = tuple(sorted(int(c) for c in cols))
+        if key and key not in seen:
+            seen.add(key)
+            path.append(list(key))
+    start = design.max_lag
+    scored: dict[tuple[int, ...], PathScore] = {}
+    estimates: list[tuple[set[int], list[int], np.ndarray]] = []  # bounded simulation estimates, for warm starts
+    # smallest first: a model's warm start is the largest bounded estimate of a sub-model (nested paths)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for cols in sorted(path, key=len):
+            try:
+                fit = fitter.els(cols, warn=False, **els_kw)
+            except (NarmaxError, np.linalg.LinAlgError):
+                continue
+            terms = [design.terms[c] for c in fit.cols]
+            theta, how = fit.theta, fit.estimator
+            fcols = [int(c) for c in fit.cols]
+            if estimator == "simulation":
+                subs = [e for e in estimates if e[0] <= set(fcols)]
+                previous = max(subs, key=lambda e: len(e[0]))[1:] if subs else None
+                try:
+                    theta = _simulation_estimate(sel_design, fitter.result(fit), previous)
+                    how = "simulation"
+                except (NarmaxError, np.linalg.LinAlgError):
+                    pass  # scored with the one-step estimate (whose free run then usually diverges)
+            rmse, v, bad = score_free_run(terms, theta, val, start)
+            if how == "simulation" and not bad:
+                estimates.append((set(fcols), fcols, np.asarray(theta)))
+            scored[tuple(cols)] = PathScore(fcols, rmse, v, bad, np.asarray(theta), how)
+    scores = [scored[tuple(c)] for c in path if tuple(c) in scored]
+    chosen = choose_on_path(scores, parsimony)
+    warn_list = list(res.info.warnings)
+    if chosen is None:
+        msg = (f"{method}: the free run of every model on the path diverges on the validation data; "
+               "returning the significance choice")
+        warnings.warn(msg, SelectionWarning, stacklevel=4)
+        warn_list.append(msg)
+        cols = sig_cols
+    else:
+        cols = scores[chosen].cols
+    details = dict(res.info.details)
+    details.update({
+        "select": "free_run",
+        "validation": source,
+        "holdout": h,
+        "validation_samples": int(sum(r.n_samples for r in val)),
+        "scored_from_sample": int(start),
+        "parsimony": float(parsimony),
+        "path_estimator": scores[0].estimator if scores else None,
+        "path": [s.to_dict() for s in scores],
+        "chosen": chosen,
+        "significance_terms": [design.term_names[c] for c in sig_cols],
+    })
+    res.info.details = details
+    res.info.warnings = warn_list
+    if sel_design is design and cols == sig_cols:
+        res.path = [s.cols for s in scores]
+        return res
+    full = SubsetFitter(design, options.get("residuals", "regression"), estimator=one_step, cache=cache)
+    fit = full.els(cols, **els_kw)
+    sig = t_test_significance(fit, alpha, alpha, full, "els")
+    out = finish_result(method, full, fit, sig, res.history, res.info)
+    out.path = [s.cols for s in scores]
+    return out
