@@ -26,8 +26,9 @@ both).  Its estimator is ``LeastSquares`` (its tutorials' choice; the class defa
 squares).  FROLS with BIC and AIC (``n_info_values`` = ``--sysid-max-terms``), with an ERR tolerance
 (``err_tol``), and MetaMSS (its defaults, ``random_state=0``) within ``--metamss-budget`` seconds.
 
-narmax runs ``NarmaxRegressor`` with the record's candidate set and otherwise default options
-(method bootstrap, estimator auto, operating point auto), every method of ``--methods`` with the
+narmax runs ``NarmaxRegressor()`` as it comes (``default``: the additive tanh candidate set), with the
+record's candidate set and otherwise default options (``defaults``: method bootstrap, estimator auto,
+operating point auto, and, where the library has it, ``select="auto"``), every method of ``--methods`` with the
 one-step estimator and with ``estimator="simulation"``, and, when the library has it (issue 11 item 2),
 ``select="free_run"`` for every method (the hold-out is taken from the identification record: the
 test record is never seen by any fit or choice).
@@ -143,9 +144,11 @@ def has_select() -> bool:
     return "select" in NarmaxRegressor._param_names()
 
 
-def narmax_runs(b: Bench, spec: str, methods: list[str], select: bool) -> list[dict[str, Any]]:
-    """Every narmax configuration on one candidate set."""
-    configs: list[tuple[str, dict[str, Any]]] = []
+def narmax_runs(b: Bench, spec: str, methods: list[str], select: bool,
+                sim_select: list[str] | None = None) -> list[dict[str, Any]]:
+    """Every narmax configuration on one candidate set (free-run selection with the simulation estimator
+    only for the methods of ``sim_select``, all when None: it re-estimates every path model)."""
+    configs: list[tuple[str, dict[str, Any]]] = [("defaults", {})]  # every option at its default but the spec
     sig = {"select": "significance"} if select else {}
     for method in methods:
         configs.append((method, {"method": method, **sig}))
@@ -153,8 +156,10 @@ def narmax_runs(b: Bench, spec: str, methods: list[str], select: bool) -> list[d
                                                    **sig}))
         if select:
             configs.append((f"{method}, select free-run", {"method": method, "select": "free_run"}))
-            configs.append((f"{method}, select free-run, simulation",
-                            {"method": method, "select": "free_run", "method_options": {"estimator": "simulation"}}))
+            if sim_select is None or method in sim_select:
+                    configs.append((f"{method}, select free-run, simulation",
+                                {"method": method, "select": "free_run",
+                                 "method_options": {"estimator": "simulation"}}))
     rows = []
     for label, kw in configs:
         rows.append(run_narmax(b, spec, label, kw))
@@ -371,7 +376,7 @@ def _plotted(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """The narmax default, narmax's free-run selection with the default method (if any), SysIdentPy BIC."""
     ok = [r for r in rows if "error" not in r]
     pick = []
-    for want in (("narmax", "default"), ("narmax", "bootstrap, simulation"),
+    for want in (("narmax", "default"), ("narmax", "defaults"), ("narmax", "bootstrap, simulation"),
                  ("narmax", "bootstrap, select free-run, simulation"), ("sysidentpy", "FROLS BIC")):
         pick += [r for r in ok if (r["tool"], r["config"]) == want and r.get("primary", True)][:1]
     return pick
@@ -395,6 +400,9 @@ def main() -> int:
     ap.add_argument("--data", default=str(DATA), help="the shared data folder")
     ap.add_argument("--records", default="tanks,f16", help="tanks, f16 or both (comma separated)")
     ap.add_argument("--methods", default=",".join(METHODS))
+    ap.add_argument("--sim-select-methods", default="bootstrap,frols",
+                    help="methods run with select='free_run' and the simulation estimator on records longer than "
+                         "5,000 samples (every path model is re-estimated: minutes on F-16); 'all' for every one")
     ap.add_argument("--specs", default=None, help="candidate specs (';' separated) instead of each record's own")
     ap.add_argument("--no-sysidentpy", action="store_true")
     ap.add_argument("--sysid-max-terms", type=int, default=40, help="n_info_values / n_terms of SysIdentPy FROLS")
@@ -423,7 +431,9 @@ def main() -> int:
         rows = [run_narmax(b, b.default_spec, "default", {})]
         for i, spec in enumerate(specs):
             print(f"- candidates {spec}", flush=True)
-            spec_rows = narmax_runs(b, spec, methods, select)
+            sim_select = None if (args.sim_select_methods == "all" or b.ident.n_samples <= 5000) else \
+                args.sim_select_methods.split(",")
+            spec_rows = narmax_runs(b, spec, methods, select, sim_select)
             if not args.no_sysidentpy:
                 spec_rows += sysidentpy_runs(b, spec, args.sysid_max_terms,
                                              [float(v) for v in args.err_tol.split(",") if v],
