@@ -243,20 +243,15 @@ def joint_removal(
         return order, whole
     rest = list(order)
     for _ in range(min(JOINT_KEEP_MAX, order.size - 1)):
-        best_p, best_i, best_t = -1.0, None, None
-        for i in range(len(rest)):
-            trial = np.array(rest[:i] + rest[i + 1 :])
-            t = joint_test(sig, trial, theta, names)
-            p = -1.0 if t is None else t.p_value
-            if p > best_p:
-                best_p, best_i, best_t = p, i, t
-        if best_i is None:
+        i = _least_joint_loss(sig, np.array(rest), theta)
+        if i is None:
             break
-        rest.pop(best_i)
-        if best_p >= level:
+        rest.pop(i)
+        t = joint_test(sig, np.array(rest), theta, names) if len(rest) > 1 else None
+        if len(rest) == 1 or (t is not None and t.p_value >= level):
             drop = np.array(rest)
             drop = drop[np.argsort(sig.order[drop], kind="stable")]
-            return drop, (best_t if drop.size > 1 else None)
+            return drop, t
     lo, hi = 1, order.size  # prefix lo is removable (individually insignificant), prefix hi is not
     best: JointTest | None = None
     while hi - lo > 1:
@@ -267,6 +262,36 @@ def joint_removal(
         else:
             hi = mid
     return order[:lo], best
+
+
+def _least_joint_loss(sig: Significance, idx: np.ndarray, theta: np.ndarray) -> int | None:
+    """Position in ``idx`` whose exclusion lowers the Wald statistic of the set the most.
+
+    With A = P_SS⁻¹ and a = Aθ_S, leaving term i out of the tested set gives W₋ᵢ = W − aᵢ²/Aᵢᵢ (block
+    inversion), so one inverse ranks every candidate.
+    """
+    cov = sig.covariance
+    if sig.joint_kind == "bootstrap_hotelling" and 2 * idx.size > float(sig.joint_dof or 0.0):
+        if sig.fallback is None:
+            return None
+        cov = sig.fallback()[0]
+    if cov is None:
+        return None
+    p = np.asarray(cov, dtype=float)[np.ix_(idx, idx)]
+    th = np.asarray(theta, dtype=float)[idx]
+    d = np.sqrt(np.clip(np.diag(p), 0.0, None))
+    d = np.where(d > 0, d, 1.0)
+    try:
+        a_mat = np.linalg.pinv(p / np.outer(d, d), rcond=1e-12, hermitian=True)
+    except np.linalg.LinAlgError:
+        return None
+    a = a_mat @ (th / d)
+    diag = np.diag(a_mat)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        gain = np.where(diag > 0, a * a / diag, 0.0)
+    if not np.all(np.isfinite(gain)):
+        return None
+    return int(np.argmax(gain))
 
 
 def explained_variance(fit: SubModelFit, target: np.ndarray) -> float:
