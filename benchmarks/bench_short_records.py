@@ -7,8 +7,10 @@ samples (what ``narmax fit --split N`` does with an (N + 5,000)-sample record). 
 (initial state estimated, the library's reported figure) of
 
 * ``ceiling``: the true terms with the true coefficients (the noise ceiling);
-* ``default``: ``NarmaxRegressor`` with its defaults (bootstrap);
+* ``default``: ``NarmaxRegressor`` with its defaults (bootstrap; ``select="auto"`` where the library has it:
+  free-run selection on a hold-out of the identification record);
 * for every method of ``--methods``, when the library has free-run selection (issue 11 item 2):
+  ``significance`` — the method's own choice;
   ``free-run/split`` — ``select="free_run"`` choosing on the validation part, as ``narmax fit --split N
   --select free-run`` does (the figure is then measured on the data that chose the model), and
   ``free-run/holdout`` — choosing on the library's hold-out of the identification record, so that the
@@ -77,6 +79,7 @@ def run(ns: list[int], seeds: list[int], snr_db: float, methods: list[str]) -> l
             configs: list[tuple[str, dict[str, Any], Record | None]] = [("default", {}, None)]
             if select:
                 for m in methods:
+                    configs.append((f"{m} significance", {"method": m, "select": "significance"}, None))
                     configs.append((f"{m} free-run/split", {"method": m, "select": "free_run"}, valid))
                     configs.append((f"{m} free-run/holdout", {"method": m, "select": "free_run"}, None))
             for label, kw, validation in configs:
