@@ -319,24 +319,24 @@ def _print_row(r: dict[str, Any]) -> None:
 
 
 def markdown(rows: list[dict[str, Any]], unit: str) -> str:
-    """The markdown table of one record's rows."""
+    """The markdown table of one record's rows (every figure on the test record; the JSON has more)."""
     u = f" ({unit})" if unit else ""
-    head = (f"| tool | configuration | candidates | terms | free-run RMSE{u}, est. x0 | free-run RMSE{u}, meas. x0 "
-            f"| free-run VAF %, est. x0 | free-run VAF %, meas. x0 | one-step RMSE{u} | one-step VAF % "
-            f"| bounded | time s |")
-    lines = [head, "|" + "---|" * 2 + "---|" + "---:|" * 9]
+    lines = [f"| configuration | candidates | terms | free-run RMSE{u}, est. x0 | free-run RMSE{u}, meas. x0 "
+             f"| free-run VAF %, est. x0 | free-run VAF %, meas. x0 | one-step VAF % | bounded on ident. | time s |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---|---:|"]
     for r in rows:
+        name = ("SysIdentPy " if r["tool"] == "sysidentpy" else "") + r["config"]
+        spec = f"`{r['spec'].split(':', 1)[1]}`" if r["spec"].startswith("poly:") else f"`{r['spec']}`"
         if "error" in r:
-            lines.append(f"| {r['tool']} | {r['config']} | `{r['spec']}` | — | {r['error']} | | | | | | | "
-                         f"{r['time_s']:.1f} |")
+            msg = r["error"] if len(r["error"]) < 90 else r["error"][:87] + "..."
+            lines.append(f"| {name} | {spec} | — | {msg} | | | | | | {r['time_s']:.1f} |")
             continue
         bounded = r.get("stability", {}).get("bounded")
         lines.append(
-            f"| {r['tool']} | {r['config']} | `{r['spec']}` | {r['terms']} | {_f(r.get('free_run_rmse_estimate'))} | "
+            f"| {name} | {spec} | {r['terms']} | {_f(r.get('free_run_rmse_estimate'))} | "
             f"{_f(r.get('free_run_rmse_measured'))} | {_f(r.get('free_run_vaf_estimate'), 2)} | "
-            f"{_f(r.get('free_run_vaf_measured'), 2)} | {_f(r.get('one_step_rmse'))} | "
-            f"{_f(r.get('one_step_vaf'), 2)} | {'—' if bounded is None else ('yes' if bounded else 'NO')} | "
-            f"{r['time_s']:.1f} |")
+            f"{_f(r.get('free_run_vaf_measured'), 2)} | {_f(r.get('one_step_vaf'), 2)} | "
+            f"{'—' if bounded is None else ('yes' if bounded else 'NO')} | {r['time_s']:.1f} |")
     return "\n".join(lines)
 
 
@@ -402,7 +402,8 @@ def main() -> int:
     ap.add_argument("--methods", default=",".join(METHODS))
     ap.add_argument("--sim-select-methods", default="bootstrap,frols",
                     help="methods run with select='free_run' and the simulation estimator on records longer than "
-                         "5,000 samples (every path model is re-estimated: minutes on F-16); 'all' for every one")
+                         "5,000 samples, on the record's first candidate set only (every path model is "
+                         "re-estimated: minutes on F-16); 'all' for every method and set")
     ap.add_argument("--specs", default=None, help="candidate specs (';' separated) instead of each record's own")
     ap.add_argument("--no-sysidentpy", action="store_true")
     ap.add_argument("--sysid-max-terms", type=int, default=40, help="n_info_values / n_terms of SysIdentPy FROLS")
@@ -413,7 +414,13 @@ def main() -> int:
     ap.add_argument("--metamss-max-n", type=int, default=20000, help="skip MetaMSS on longer records")
     ap.add_argument("--json", default=None, help="write every row here")
     ap.add_argument("--figures", default=None, help="folder for the free-run figures (PNG)")
+    ap.add_argument("--from-json", default=None, help="only print the tables of an earlier --json file")
     args = ap.parse_args()
+    if args.from_json:
+        saved = json.loads(Path(args.from_json).read_text())
+        for name, rec in saved["records"].items():
+            print(f"\n## {name}\n\n" + markdown(rec["rows"], rec["unit"]))
+        return 0
     root = Path(args.data)
     loaders = {"tanks": load_tanks, "f16": load_f16}
     methods = [m for m in args.methods.split(",") if m]
@@ -432,7 +439,7 @@ def main() -> int:
         for i, spec in enumerate(specs):
             print(f"- candidates {spec}", flush=True)
             sim_select = None if (args.sim_select_methods == "all" or b.ident.n_samples <= 5000) else \
-                args.sim_select_methods.split(",")
+                (args.sim_select_methods.split(",") if i == 0 else [])
             spec_rows = narmax_runs(b, spec, methods, select, sim_select)
             if not args.no_sysidentpy:
                 spec_rows += sysidentpy_runs(b, spec, args.sysid_max_terms,
