@@ -754,34 +754,74 @@ def run_backward(
     return result
 
 
+FREE_RUN_CONTINUATION_MAX = 60
+"""Past the significance stop, models of at most this many terms lose the term whose removal hurts the free
+run on the selection data least; larger ones the term of smallest |θ|/se (each candidate removal costs a
+refit and a free run)."""
+
+
 def continue_path(
     fitter: SubsetFitter, fit: SubModelFit, forced: Sequence[int], els_options: dict[str, Any]
 ) -> list[list[int]]:
-    """The models below a final one: remove the free term of smallest |θ|/se, refit, down to one term.
+    """The models below a final one, one term fewer at a time, down to one term.
 
     Used to extend an elimination path past the significance stop for selection by free-run fit
     (``select="free_run"``): significance at large N keeps every term the data support, and the model that
-    simulates best may be smaller.  The standard errors are the fit's own (no bootstrap).
+    simulates best may be smaller.  Each step removes the free term without which the refitted model's free
+    run (measured initial state) on the selection data — the data the method ran on, never the validation
+    data — has the smallest error (a diverging free run counts as ∞); above
+    :data:`FREE_RUN_CONTINUATION_MAX` terms, the term of smallest |θ|/se (the fit's own standard errors).
     """
+    from ..metrics import free_run_band, leaves_band
+    from ..recursion import free_run_record
+
+    design = fitter.design
+    band = free_run_band([r.z for r in design.records])
+    start = design.max_lag
+
+    def sim_error(f: SubModelFit) -> float:
+        terms = [design.terms[c] for c in f.cols]
+        total = 0.0
+        for r in design.records:
+            with np.errstate(all="ignore"):
+                y = free_run_record(terms, f.theta, r, start)[start:]
+            if leaves_band(y, band) is not None:
+                return np.inf
+            e = r.z[start:] - y
+            total += float(e @ e)
+        return total
+
     forced_set = {int(f) for f in forced}
     out: list[list[int]] = []
-    cols = [int(c) for c in fit.cols]
     prev = fit
     floor = max(len(forced_set), 1)
-    while len(cols) > floor:
+    while prev.k > floor:
         free = [i for i, c in enumerate(prev.cols) if int(c) not in forced_set]
         if not free:
             break
-        with np.errstate(divide="ignore", invalid="ignore"):
-            z = np.abs(prev.theta) / prev.std_errors()
-        z = np.nan_to_num(z, nan=0.0, posinf=np.inf)
-        i = min(free, key=lambda j: z[j])
-        cols = [int(c) for c in prev.cols if int(c) != int(prev.cols[i])]
-        try:
-            prev = fitter.els(cols, initial_errors=prev.prediction_errors, start=prev, **els_options)
-        except (RankDeficientError, np.linalg.LinAlgError):
-            break
-        out.append(cols)
+        best: tuple[float, SubModelFit] | None = None
+        if prev.k <= FREE_RUN_CONTINUATION_MAX:
+            for i in free:
+                cols = [int(c) for c in prev.cols if int(c) != int(prev.cols[i])]
+                try:
+                    trial = fitter.els(cols, initial_errors=prev.prediction_errors, start=prev, **els_options)
+                except (RankDeficientError, np.linalg.LinAlgError):
+                    continue
+                err = sim_error(trial)
+                if best is None or err < best[0]:
+                    best = (err, trial)
+        if best is None:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                z = np.abs(prev.theta) / prev.std_errors()
+            z = np.nan_to_num(z, nan=0.0, posinf=np.inf)
+            i = min(free, key=lambda j: z[j])
+            cols = [int(c) for c in prev.cols if int(c) != int(prev.cols[i])]
+            try:
+                best = (np.nan, fitter.els(cols, initial_errors=prev.prediction_errors, start=prev, **els_options))
+            except (RankDeficientError, np.linalg.LinAlgError):
+                break
+        prev = best[1]
+        out.append([int(c) for c in prev.cols])
     return out
 
 
