@@ -154,11 +154,12 @@ def test_model_records_its_estimator_and_interval_kind():
     real = BILLINGS.simulate(800, None, 5)
     u, z = real.u, real.z
     spec = "terms:z(n-1);u(n-2);u(n-2)^2;u(n-1);e(n-1);u(n-1)*e(n-2)"
-    t_model = NarmaxRegressor(candidates=spec, method="ttest").fit(u, z).model_
+    # the interval kinds of the methods' own choices (select="free_run" reports t intervals of its re-estimate)
+    t_model = NarmaxRegressor(candidates=spec, method="ttest", select="significance").fit(u, z).model_
     assert t_model.estimator == "els" and t_model.interval == "t"
     assert {"t", "p"} <= set(t_model.summary_frame().columns)
     assert "95% Student t" in t_model.summary() and "els" in t_model.summary()
-    est = NarmaxRegressor(candidates=spec, method="bootstrap", n_bootstrap=50).fit(u, z)
+    est = NarmaxRegressor(candidates=spec, method="bootstrap", n_bootstrap=50, select="significance").fit(u, z)
     boot = est.model_
     assert boot.interval == "bootstrap_percentile" and boot.estimator == est.selection_.fit.estimator
     frame = boot.summary_frame()

@@ -153,7 +153,8 @@ def test_cli_select_and_holdout(tmp_path, capsys):
     path = tmp_path / "d.csv"
     pd.DataFrame({"u": rec.u[:, 0], "z": rec.z}).to_csv(path, index=False)
     out = tmp_path / "fit.json"
-    base = ["fit", str(path), "--input", "u", "--output", "z", "--candidates", system.default_candidates, "--method", "ttest"]
+    base = ["fit", str(path), "--input", "u", "--output", "z", "--candidates", system.default_candidates,
+            "--method", "ttest"]
     code, stdout, err = run([*base, "--select", "free-run", "--holdout", "0.3", "--json", str(out)], capsys)
     assert code == 0, err
     res = json.loads(out.read_text())

@@ -254,10 +254,12 @@ class NarmaxRegressor:
         val_records = None if validation is None else as_records(validation)
         for i, r in enumerate(val_records or []):
             if r.n_inputs != records[0].n_inputs:
-                raise DataError(f"validation record {i + 1} has {r.n_inputs} input(s); the data has {records[0].n_inputs}")
+                raise DataError(f"validation record {i + 1} has {r.n_inputs} input(s); the data has "
+                                f"{records[0].n_inputs}")
             if r.n_samples < cset.max_lag() + 2:
-                raise DataError(f"validation record {i + 1} has {r.n_samples} sample(s); the candidate set reaches back "
-                                f"{cset.max_lag()} samples, so scoring a free run needs at least {cset.max_lag() + 2}")
+                raise DataError(f"validation record {i + 1} has {r.n_samples} sample(s); the candidate set reaches "
+                                f"back {cset.max_lag()} samples, so scoring a free run needs at least "
+                                f"{cset.max_lag() + 2}")
         rule = self.select
         if rule == "auto":
             can = val_records is not None or holdout_possible(

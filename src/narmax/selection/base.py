@@ -30,11 +30,11 @@ from typing import Any
 
 import numpy as np
 
+from ..data import Record
 from ..errors import NarmaxError, ParameterError
 from ..estimation import FitCache, check_alpha
 from ..estimation.simulation import simulation_refit
 from ..parallel import single_threaded_blas
-from ..data import Record
 from ..regressors import Design
 from ..terms import Term
 from .free_run import PARSIMONY, check_holdout, check_select, free_run_selection

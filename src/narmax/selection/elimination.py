@@ -767,7 +767,8 @@ def continue_path(
 
     Used to extend an elimination path past the significance stop for selection by free-run fit
     (``select="free_run"``): significance at large N keeps every term the data support, and the model that
-    simulates best may be smaller.  Each step removes the free term without which the refitted model's free
+    simulates best may be smaller.  Each step removes the free process term (noise terms, which do not act
+    in the free run, and forced terms stay) without which the refitted model's free
     run (measured initial state) on the selection data — the data the method ran on, never the validation
     data — has the smallest error (a diverging free run counts as ∞); above
     :data:`FREE_RUN_CONTINUATION_MAX` terms, the term of smallest |θ|/se (the fit's own standard errors).
@@ -792,11 +793,14 @@ def continue_path(
         return total
 
     forced_set = {int(f) for f in forced}
+    noise = fitter.noise_mask
     out: list[list[int]] = []
     prev = fit
-    floor = max(len(forced_set), 1)
-    while prev.k > floor:
-        free = [i for i, c in enumerate(prev.cols) if int(c) not in forced_set]
+    while True:
+        # noise terms do not act in the free run: they stay (the method judged them), process terms go
+        free = [i for i, c in enumerate(prev.cols) if int(c) not in forced_set and not noise[int(c)]]
+        if len(free) <= (0 if forced_set else 1):
+            break
         if not free:
             break
         best: tuple[float, SubModelFit] | None = None

@@ -11,8 +11,9 @@ validation records, each free run started from an estimated initial state
 finite or leaves the bounded band (:func:`narmax.metrics.free_run_band`) counts as diverged and is never
 chosen.
 
-**Parsimony.**  Among the bounded models, the smallest whose free-run RMSE is within ``parsimony``
-(default 2 %) of the best is kept (ties: the lower RMSE).  A standard error of a free-run RMSE is not
+**Parsimony.**  Among the bounded models, the smallest (in process terms: noise terms do not act in the
+free run) whose free-run RMSE is within ``parsimony`` (default 2 %) of the best is kept (ties: the lower
+RMSE).  A standard error of a free-run RMSE is not
 available (the errors are strongly autocorrelated), so the tolerance is relative and documented instead.
 
 **Validation data.**  ``validation`` records when given (the ``--validation`` file, the ``--split`` part);
@@ -143,6 +144,8 @@ class PathScore:
         The coefficients it was scored with.
     estimator : str
         Their estimator.
+    n_process : int or None
+        Process (non-noise) terms; None: all terms count.
     """
 
     cols: list[int]
@@ -151,17 +154,25 @@ class PathScore:
     diverged: bool
     theta: np.ndarray
     estimator: str
+    n_process: int | None = None
 
     @property
     def n_terms(self) -> int:
         """Model size."""
         return len(self.cols)
 
+    @property
+    def size(self) -> int:
+        """Size counted by the parsimony rule: the process terms (noise terms do not act in the free run)."""
+        return self.n_terms if self.n_process is None else self.n_process
+
     def to_dict(self) -> dict[str, Any]:
-        """JSON form: ``n_terms``, ``free_run_rmse``, ``free_run_vaf`` (None when diverged), ``diverged``."""
+        """JSON form: ``n_terms``, ``n_process_terms``, ``free_run_rmse``, ``free_run_vaf`` (None when diverged),
+        ``diverged``."""
         ok = not self.diverged
-        return {"n_terms": self.n_terms, "free_run_rmse": float(self.rmse) if ok else None,
-                "free_run_vaf": float(self.vaf) if ok else None, "diverged": bool(self.diverged)}
+        return {"n_terms": self.n_terms, "n_process_terms": self.size,
+                "free_run_rmse": float(self.rmse) if ok else None, "free_run_vaf": float(self.vaf) if ok else None,
+                "diverged": bool(self.diverged)}
 
 
 def score_free_run(terms, theta: np.ndarray, records: Sequence[Record], start: int) -> tuple[float, float, bool]:
@@ -204,13 +215,16 @@ def score_free_run(terms, theta: np.ndarray, records: Sequence[Record], start: i
 
 
 def choose_on_path(scores: Sequence[PathScore], parsimony: float = PARSIMONY) -> int | None:
-    """Index of the chosen model: the smallest bounded one within ``parsimony`` of the best RMSE (None if all diverge)."""
+    """Index of the chosen model: the smallest bounded one within ``parsimony`` of the best RMSE (None if all diverge).
+
+    Size is the number of process terms (:attr:`PathScore.size`); ties go to the lower RMSE, then to fewer terms.
+    """
     ok = [i for i, s in enumerate(scores) if not s.diverged and math.isfinite(s.rmse)]
     if not ok:
         return None
     best = min(scores[i].rmse for i in ok)
     near = [i for i in ok if scores[i].rmse <= best * (1.0 + parsimony)]
-    return min(near, key=lambda i: (scores[i].n_terms, scores[i].rmse))
+    return min(near, key=lambda i: (scores[i].size, scores[i].rmse, scores[i].n_terms))
 
 
 def _simulation_estimate(design: Design, one_step, previous: tuple[list[int], np.ndarray] | None) -> np.ndarray:
@@ -292,6 +306,7 @@ def free_run_selection(
     parsimony : float, default PARSIMONY
         Relative RMSE tolerance of the parsimony rule.
     cache : FitCache, optional
+        Cold fits shared with the method (used when the method runs on ``design`` itself).
 
     Returns
     -------
@@ -355,7 +370,8 @@ def free_run_selection(
             rmse, v, bad = score_free_run(terms, theta, val, start)
             if how == "simulation" and not bad:
                 estimates.append((set(fcols), fcols, np.asarray(theta)))
-            scored[tuple(cols)] = PathScore(fcols, rmse, v, bad, np.asarray(theta), how)
+            n_proc = int(np.sum(~design.noise_mask[np.asarray(fcols, dtype=int)]))
+            scored[tuple(cols)] = PathScore(fcols, rmse, v, bad, np.asarray(theta), how, n_proc)
     scores = [scored[tuple(c)] for c in path if tuple(c) in scored]
     chosen = choose_on_path(scores, parsimony)
     warn_list = list(res.info.warnings)
