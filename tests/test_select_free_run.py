@@ -172,3 +172,21 @@ def test_cli_select_and_holdout(tmp_path, capsys):
     code, _, err = run([*base, "--validation", str(short), "--json", str(out)], capsys)
     assert code == 2 and len(err.strip().splitlines()) == 1 and "validation" in err, err
     assert not out.exists()
+
+
+@pytest.mark.parametrize("method", ["ttest", "bootstrap", "frols", "stepwise", "none"])
+def test_methods_record_their_path(method):
+    system = get_system("billings")
+    rec, _, _ = system.simulate(600, None, 1)
+    design = Design(parse_spec(system.default_candidates).terms, rec)
+    plain = select_structure(design, method)
+    res = select_structure(design, method, record_path=True)
+    assert plain.path == [] and res.path
+    np.testing.assert_array_equal(res.selected, plain.selected)  # recording the path changes nothing
+    assert sorted(int(c) for c in res.selected) in [sorted(p) for p in res.path]
+    if method in ("ttest", "bootstrap"):
+        # past the significance stop: one process term fewer per model, noise terms kept
+        tail = res.path[-3:]
+        noise = design.noise_mask
+        for a, b in zip(tail, tail[1:], strict=False):
+            assert set(b) < set(a) and len(a) - len(b) == 1 and not noise[list(set(a) - set(b))[0]]
