@@ -147,3 +147,23 @@ def test_headerless_file_without_columns_and_single_file_provenance(tmp_path, ca
     data = json.loads(out.read_text())["data"]
     assert data["files"] == [str(path)] and data["split"] == 400
     assert [r["role"] for r in data["records"]] == ["identification", "validation"]
+
+
+def test_free_run_selection_on_several_records(two, tmp_path, capsys):
+    """--select free-run scores the path on the validation part of every file (or, with --holdout, on the
+    held-out end of every identification record); the JSON names the files either way."""
+    a, b, _, _ = two
+    out = tmp_path / "fit.json"
+    base = ["fit", str(a), str(b), "--input", "force", "--output", "accel", "--candidates",
+            "poly:nu=2,nz=2,ne=0,degree=2,umin=1", "--method", "frols", "--select", "free-run", "--json", str(out)]
+    code, stdout, err = run([*base, "--split", "450"], capsys)
+    assert code == 0, err
+    res = json.loads(out.read_text())
+    assert "selection by free run on the validation data" in stdout
+    assert res["selection_info"]["validation"] == "validation"
+    assert [r["role"] for r in res["data"]["records"]].count("validation") == 2
+    assert {"u(n-2)", "z(n-1)", "u(n-2)^2"} <= set(res["terms"])
+    code, stdout, err = run([*base, "--holdout", "0.3"], capsys)
+    assert code == 0, err
+    res = json.loads(out.read_text())
+    assert "of the identification data" in stdout and res["n_records"] == 2 and "validation_fit" not in res
