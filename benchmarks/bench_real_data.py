@@ -354,7 +354,7 @@ def plot(b: Bench, rows: list[dict[str, Any]], path: Path, windows: list[tuple[i
     for k, ax in enumerate(axes[:, 0]):
         sl = slice(*windows[k])
         ax.plot(t[sl], b.test.z[sl], color="black", lw=1.4, label="measured test output")
-        for r, style in zip(chosen, ("-", "--", "-.", ":"), strict=False):
+        for r, style in zip(chosen, ("-", "--", "-.", ":", (0, (5, 1, 1, 1))), strict=False):
             y = _free_run(r, b)
             if y is None:
                 continue
