@@ -360,7 +360,7 @@ def plot(b: Bench, rows: list[dict[str, Any]], path: Path, windows: list[tuple[i
                 continue
             how = "est. x0" if r["tool"] == "narmax" else "meas. x0"
             rm = r.get("free_run_rmse_estimate") if r["tool"] == "narmax" else r.get("free_run_rmse_measured")
-            ax.plot(t[sl], y[sl], style, lw=1.0,
+            ax.plot(t[sl], y[sl], linestyle=style, lw=1.0,
                     label=f"{r['tool']} {r['config']} ({r['terms']} terms, RMSE {_f(rm)}, {how})")
         ax.set_xlabel("sample of the test record")
         ax.set_ylabel(b.test.output_column + (f" ({b.unit})" if b.unit else ""))
