@@ -125,7 +125,11 @@ class SelectionInfo(Mapping):
         * ``stepwise``: ``alpha_in``, ``alpha_out``, ``correction``, ``per_term_alpha_in``,
           ``per_term_alpha_out``, ``n_tested``, ``stopped``, ``steps``, ``els_iterations_total``;
         * ``frols``: ``criterion``, ``correction``, ``per_term_alpha``, ``err_tol``, ``passes``;
-        * ``none``: nothing.
+        * ``none``: nothing;
+        * every method: ``select`` (``"significance"`` or ``"free_run"``); with ``select="free_run"``
+          (:mod:`narmax.selection.free_run`) also ``validation``, ``holdout``, ``validation_samples``,
+          ``scored_from_sample``, ``parsimony``, ``path_estimator``, ``path``, ``chosen``,
+          ``significance_terms``; ``NarmaxRegressor`` adds ``select_requested``.
     """
 
     method: str = ""
