@@ -230,7 +230,7 @@ def choose_on_path(scores: Sequence[PathScore], parsimony: float = PARSIMONY) ->
 def _simulation_estimate(design: Design, one_step, previous: tuple[list[int], np.ndarray] | None) -> np.ndarray:
     """Simulation-error estimate of a path model; starts: the one-step estimate, least squares, and the
     previous path model's simulation estimate on these columns (zero for new terms, so that a model one
-    term larger than a bounded one starts from a bounded free run)."""
+    term larger than a bounded one starts from a bounded free run).  The initial state is estimated jointly."""
     cols = np.asarray(one_step.columns, dtype=int)
     terms = [design.terms[c] for c in cols]
     alternatives = []
@@ -250,6 +250,9 @@ def _simulation_estimate(design: Design, one_step, previous: tuple[list[int], np
         cov = one_step.covariance()
     except (np.linalg.LinAlgError, ValueError):
         cov = None
+    # the same estimate as the chosen model's final one (initial state estimated jointly); a model for which
+    # that fails is scored with its one-step estimate (tried: falling back to the measured initial state
+    # there admitted Cascaded Tanks models whose final re-estimate on all data diverges on the test record)
     res = simulation_fit(terms, design.records, one_step.theta, start=design.max_lag, initial="estimate",
                          start_covariance=cov, columns=cols, alternatives=alternatives)
     return np.asarray(res.theta, dtype=float)
