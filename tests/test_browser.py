@@ -56,8 +56,9 @@ def report(tmp_path_factory) -> Path:
     real = get_system("billings").simulate(700, None, 4)
     pd.DataFrame({"u": real.u, "z": real.z}).to_csv(tmp / "d.csv", index=False)
     code = main(["fit", str(tmp / "d.csv"), "--input", "u", "--output", "z", "--candidates",
-                 "poly:nu=2,nz=2,ne=1,degree=2,umin=1", "--split", "500", "--method", "bootstrap", "--n-bootstrap",
-                 "40", "--report", str(tmp / "report.html"), "--json", str(tmp / "fit.json")])
+                 "poly:nu=2,nz=2,ne=1,degree=2,umin=1", "--split", "500", "--method", "bootstrap",
+                 "--select", "significance", "--n-bootstrap", "40",
+                 "--report", str(tmp / "report.html"), "--json", str(tmp / "fit.json")])
     assert code == 0
     return tmp / "report.html"
 

@@ -60,7 +60,8 @@ def fitted(tmp_path_factory):
     real = get_system("billings").simulate(900, None, 11)
     pd.DataFrame({"u": real.u, "z": real.z}).to_csv(tmp / "data.csv", index=False)
     code = main(["fit", str(tmp / "data.csv"), "--input", "u", "--output", "z", "--candidates", CANDS, "--split", "600",
-                 "--method", "bootstrap", "--n-bootstrap", "60", "--seed", "3", "--json", str(tmp / "fit.json"),
+                 "--method", "bootstrap", "--select", "significance", "--n-bootstrap", "60", "--seed", "3",
+                 "--json", str(tmp / "fit.json"),
                  "--model-out", str(tmp / "model.json"), "--report", str(tmp / "fit.html")])
     assert code == 0
     return tmp

@@ -45,8 +45,8 @@ Candidate specs (--candidates; docs/interface.md section 2):
 
 
 @click.command("fit", epilog=SPEC_HELP + "\n\n" + methods_epilog())
-@click.argument("path", metavar="DATA", type=click.Path(dir_okay=False))
-@data_options()
+@click.argument("paths", metavar="DATA...", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@data_options(several=True)
 @click.option("--candidates", "spec", default="additive:nu=4,nz=4,ne=4,basis=tanh", show_default=True,
               help="Candidate-set spec.")
 @click.option("--method", default="bootstrap", show_default=True, help=f"Structure-detection method: {METHODS_HELP}.")
@@ -65,52 +65,78 @@ Candidate specs (--candidates; docs/interface.md section 2):
 @click.option("--operating-point", type=click.Choice(["auto", "mean", "none"]), default="auto", show_default=True,
               help="Offsets taken out of the data: auto centres each signal whose |mean| exceeds half its std, "
                    "mean every signal, none no signal. The model reports them and works in the data's units.")
+@click.option("--select", "select", type=click.Choice(["auto", "significance", "free-run"]), default="auto",
+              show_default=True,
+              help="Which model on the method's path is returned: its significance choice, or the one whose free run "
+                   "fits validation data best (--validation, the --split part, else a hold-out of DATA). auto: "
+                   "free-run when there is validation data or DATA is long enough to hold out 25 %, else "
+                   "significance.")
+@click.option("--holdout", type=float, default=None, metavar="FRACTION",
+              help="With --select free-run/auto: score the path on the last FRACTION of DATA (default 0.25 without "
+                   "--validation/--split; given, it is used instead of them, which then stay independent).")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the result JSON here.")
 @click.option("--model-out", type=click.Path(dir_okay=False), help="Write the model JSON (load with NarmaxModel.load).")
 @click.option("--report", "report_path", type=click.Path(dir_okay=False),
               help="Write the self-contained HTML report here (as narmax report).")
 @limit_options("max_candidates", "max_memory")
-def fit(path: str, data: DataOptions, spec: str, method: str, alpha: float, n_bootstrap: int, seed: int,
-        max_iter: int, estimator: str, operating_point: str, json_path: str | None, model_out: str | None,
-        report_path: str | None) -> None:
+def fit(paths: tuple[str, ...], data: DataOptions, spec: str, method: str, alpha: float, n_bootstrap: int,
+        seed: int, max_iter: int, estimator: str, operating_point: str, select: str, holdout: float | None,
+        json_path: str | None, model_out: str | None, report_path: str | None) -> None:
     """Structure detection (or, with --method none, estimation of the whole candidate set) on DATA.
 
-    DATA is a CSV, MAT or Parquet file.
+    DATA is one or several CSV, MAT or Parquet files with the same columns, one record each (separate
+    experiments: no sample of one is a lag of another).  --split N cuts every file at sample N;
+    --validation may be repeated.
     """
     from ..estimator import NarmaxRegressor, fit_result_dict
     from ..report import fit_provenance
     from .report import data_options_dict, fit_report_html
 
     t0 = time.perf_counter()
-    outputs = Outputs(inputs={"DATA": path, "--validation": data.validation})
+    outputs = Outputs(inputs=data.inputs_map(paths))
     outputs.file("--json", json_path)
     outputs.file("--model-out", model_out)
     outputs.file("--report", report_path, suffixes=(".html", ".htm"))
-    data.check()
+    data.check(paths)
     check_method(method)
+    if holdout is not None:
+        from ..selection.free_run import check_holdout
+
+        check_holdout(holdout)
     outputs.check()
-    loaded = data.load(path)
-    record, val_rec = loaded.identification, loaded.validation
-    cset = _candidate_set(spec, record)
+    loaded = data.load(paths)
+    records, val = loaded.identification, loaded.validation
+    cset = _candidate_set(spec, records)
     data.check_lengths(loaded, cset.max_lag(), "the candidates")
-    val = None if val_rec is None else [val_rec]
     est = NarmaxRegressor(candidates=cset, method=method, alpha=alpha, n_bootstrap=n_bootstrap, seed=seed,
-                          max_iter=max_iter, method_options={"estimator": estimator}, operating_point=operating_point)
+                          max_iter=max_iter, method_options={"estimator": estimator}, operating_point=operating_point,
+                          select=select.replace("-", "_"), holdout=holdout)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        est.fit([record])
+        est.fit(records, validation=val if holdout is None else None)
     messages = [str(w.message) for w in caught]
-    result = fit_result_dict(est, [record], val, elapsed_s=time.perf_counter() - t0)
+    result = fit_result_dict(est, records, val, elapsed_s=time.perf_counter() - t0)
+    result["data"] = data.provenance(loaded)
     stability = est.stability_
     if not stability.bounded:
         messages.append(stability.message())
+    if est.selection_.info.details.get("validation") == "validation":
+        messages.append("the model was chosen by its free run on the validation data, so the validation figures are "
+                        "not independent of the selection (give --holdout to keep them so)")
     echo_warnings(messages)
     result["warnings"] = messages
-    result["provenance"] = fit_provenance([path], [data.validation] if data.validation else [],
-                                          data_options_dict(data), candidates_spec=cset.spec, seed=seed)
+    details = est.selection_.info.details
+    if details.get("select") == "free_run":
+        path = details.get("path") or []
+        where = ("the validation data" if details.get("validation") == "validation"
+                 else f"the last {details.get('holdout'):g} of the identification data")
+        click.echo(f"selection by free run on {where}: {len(path)} models on the path, "
+                   f"{est.model_.n_terms} terms chosen (significance: {len(details.get('significance_terms', []))})")
+    result["provenance"] = fit_provenance(list(paths), list(data.validation), data_options_dict(data),
+                                          candidates_spec=cset.spec, seed=seed)
     html = None
     if report_path:
-        html = fit_report_html(result, est.model_, record, val_rec, path, data, loaded.offset)
+        html = fit_report_html(result, est.model_, records, val, paths, data, loaded.offset)
     click.echo(est.model_.equation())
     click.echo(f"identification: {fit_line(result['fit'])}")
     if val is not None:
@@ -122,10 +148,11 @@ def fit(path: str, data: DataOptions, spec: str, method: str, alpha: float, n_bo
             outputs.text("--report", html)
 
 
-def _candidate_set(spec: str, record: Any) -> Any:
-    """The candidate set of ``spec``, refused by the size limits before it is generated."""
+def _candidate_set(spec: str, records: list[Any]) -> Any:
+    """The candidate set of ``spec``, refused by the size limits (all records together) before it is generated."""
     from ..candidates import count_spec, parse_spec
     from ..limits import check_design
 
-    check_design(record.n_samples, count_spec(spec, record.n_inputs, check=False), f"candidate spec {spec!r}")
-    return parse_spec(spec, record.n_inputs)
+    m = records[0].n_inputs
+    check_design(sum(r.n_samples for r in records), count_spec(spec, m, check=False), f"candidate spec {spec!r}")
+    return parse_spec(spec, m)

@@ -72,7 +72,7 @@ def load_records(model: Any, paths: tuple[str, ...], data: DataOptions, *, need_
         raise click.ClickException("give --output COL: one-step prediction and --initial need the measured output")
     records = []
     for path in paths:
-        record = data.load(path).identification if data.output is not None else _inputs_only(path, inputs, data)
+        record = data.load(path).identification[0] if data.output is not None else _inputs_only(path, inputs, data)
         if record.n_samples <= model.max_lag:
             raise click.ClickException(
                 f"DATA {path!r} has {record.n_samples} row(s) after conditioning; the model reaches back "

@@ -33,8 +33,8 @@ def data_options_dict(data: DataOptions) -> dict[str, Any]:
             "decimate": data.decimate, "remove_mean": data.remove_mean}
 
 
-def fit_report_html(result: dict[str, Any], model: Any, identification: Any, validation: Any, path: str,
-                    data: DataOptions, offset: int) -> str:
+def fit_report_html(result: dict[str, Any], model: Any, identification: list[Any], validation: list[Any] | None,
+                    paths: tuple[str, ...], data: DataOptions, offset: int) -> str:
     """The report of a fit just made by ``narmax fit`` (its records are in memory).
 
     Parameters
@@ -43,14 +43,16 @@ def fit_report_html(result: dict[str, Any], model: Any, identification: Any, val
         The fit JSON.
     model : NarmaxModel
         The fitted model.
-    identification, validation : Record or None
-        The records.
-    path : str
-        The identification data file.
+    identification : list of Record
+        The identification records, one per DATA file.
+    validation : list of Record or None
+        The validation records (one per --validation file, or the part of each DATA file after --split).
+    paths : tuple of str
+        The identification data files.
     data : DataOptions
         The data options.
     offset : int
-        First sample of the validation record in the file (``--split``), else 0.
+        First sample of the validation records in their files (``--split``), else 0.
 
     Returns
     -------
@@ -58,11 +60,11 @@ def fit_report_html(result: dict[str, Any], model: Any, identification: Any, val
     """
     from ..report import DataSet, build_report
 
-    ident = DataSet("identification", [identification], [path])
+    ident = DataSet("identification", list(identification), list(paths))
     val = []
-    if validation is not None:
-        val = [DataSet("validation", [validation], [data.validation or f"{path} (after --split {offset})"],
-                       [offset])]
+    if validation:
+        names = list(data.validation) if data.validation else [f"{p} (after --split {offset})" for p in paths]
+        val = [DataSet("validation", list(validation), names, [offset] * len(validation))]
     files = [dict(f, state="read") for f in result.get("provenance", {}).get("data", [])]
     return build_report(model, fit=result, identification=ident, validation=val, files=files)
 
@@ -105,17 +107,17 @@ def _reload(fit: dict[str, Any]) -> tuple[Any, list[Any], list[dict[str, Any]], 
     try:
         if located["identification"]:
             paths = located["identification"]
-            if data.split is not None and len(paths) == 1:
-                loaded = data.load(paths[0])
-                ident = DataSet("identification", [loaded.identification], [paths[0]])
-                val.append(DataSet("validation", [loaded.validation], [f"{paths[0]} (after --split {data.split})"],
-                                   [data.split]))
+            if data.split is not None:
+                loaded = data.load(paths)
+                ident = DataSet("identification", list(loaded.identification), list(paths))
+                val.append(DataSet("validation", list(loaded.validation or []),
+                                   [f"{p} (after --split {data.split})" for p in paths], [data.split] * len(paths)))
             else:
                 plain = dataclasses.replace(data, split=None)
-                ident = DataSet("identification", [plain.load(p).identification for p in paths], list(paths))
+                ident = DataSet("identification", [plain.load(p).identification[0] for p in paths], list(paths))
         plain = dataclasses.replace(data, split=None)
         for p in located["validation"]:
-            val.append(DataSet("validation", [plain.load(p).identification], [p]))
+            val.append(DataSet("validation", [plain.load(p).identification[0]], [p]))
     except (NarmaxError, click.ClickException, OSError) as exc:
         text = exc.format_message() if isinstance(exc, click.ClickException) else str(exc)
         missing.append(f"The recorded data could not be read again ({text}).")
