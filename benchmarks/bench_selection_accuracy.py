@@ -178,6 +178,145 @@ def print_table(system: str, per: dict, n: int, wall: float) -> None:
     sys.stdout.flush()
 
 
+# ----------------------------------------------------------------------------- NARMAX side-by-side (issue 12)
+
+NARMAX_SYSTEMS: tuple[str, ...] = ("narmax-a", "narmax-b", "narmax-c", "narmax-d", "billings")
+NARMAX_METHODS: list[tuple[str, str, dict]] = [
+    *METHODS,
+    ("frols+ttest", "frols+ttest", {}),
+    ("bootstrap holm", "bootstrap", {"correction": "holm"}),
+    ("ttest holm", "ttest", {"correction": "holm"}),
+]
+SYSIDENTPY_METHODS = ("sysidentpy-frols-bic", "sysidentpy-metamss")
+
+
+def _sysidentpy_terms(codes: np.ndarray) -> set[str]:
+    """SysIdentPy regressor codes (1000 + lag: y, 2000 + lag: x1) as canonical narmax terms."""
+    from narmax.terms import Term
+
+    out = set()
+    for row in np.atleast_2d(codes):
+        factors = []
+        for c in (int(c) for c in row):
+            if c == 0:
+                continue
+            factors.append(f"{'z' if c // 1000 == 1 else 'u'}(n-{c % 1000})")
+        out.add(str(Term.parse("*".join(factors))) if factors else "1")
+    return out
+
+
+def _run_sysidentpy(label: str, real: Realization, seed: int) -> set[str]:
+    """SysIdentPy 0.9 FROLS (BIC) or MetaMSS on the NARX part of the candidate set (ylag = xlag = 4, cubic)."""
+    from sysidentpy.basis_function import Polynomial
+    from sysidentpy.model_structure_selection import FROLS, MetaMSS
+    from sysidentpy.parameter_estimation import LeastSquares
+
+    opts = dict(_candidate_lags(real.candidates))
+    basis = Polynomial(degree=opts["degree"])
+    if label == "sysidentpy-frols-bic":
+        model = FROLS(
+            ylag=opts["nz"], xlag=opts["nu"], order_selection=True, info_criteria="bic", n_info_values=30,
+            estimator=LeastSquares(), basis_function=basis, model_type="NARMAX",
+        )
+    else:
+        model = MetaMSS(
+            ylag=opts["nz"], xlag=opts["nu"], estimator=LeastSquares(), basis_function=basis,
+            random_state=int(seed % (2**31)),
+        )
+    model.fit(X=real.u[:, None], y=real.z[:, None])
+    return _sysidentpy_terms(model.final_model)
+
+
+def _candidate_lags(spec: str) -> dict[str, int]:
+    body = spec.split(":", 1)[1]
+    return {k: int(v) for k, v in (kv.split("=") for kv in body.split(","))}
+
+
+def run_narmax_realization(system: str, n_samples: int, seed: np.random.SeedSequence, methods, sid) -> dict:
+    """Every narmax method and the SysIdentPy methods on one realization; exact on all and on the process terms."""
+    known = get_system(system)
+    real = known.simulate(n_samples, None, seed)
+    design = design_of(real)
+    truth = set(real.terms)
+    noise_free = {t for t in truth if "e(" not in t}
+    out = {}
+    int_seed = seed.generate_state(1)[0].item()
+    jobs = [(label, method, options) for label, method, options in methods] + [(label, None, None) for label in sid]
+    for label, method, options in jobs:
+        t0 = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            try:
+                if method is None:
+                    sel = _run_sysidentpy(label, real, int_seed)
+                else:
+                    res = select_structure(design, method, seed=int_seed, **options)
+                    sel = {design.term_names[i] for i in res.selected}
+                verdict = classify_structure(sel, truth)
+                cls, extra, missing = verdict.verdict, list(verdict.spurious), list(verdict.missing)
+                proc = {t for t in sel if "e(" not in t}
+                proc_cls = classify_structure(proc, noise_free).verdict
+            except Exception as exc:  # noqa: BLE001 - a failed detection counts as a failure
+                cls, extra, missing, proc_cls = "error", [repr(exc)], [], "error"
+        out[label] = {
+            "class": cls, "process_class": proc_cls, "extra": extra, "missing": missing,
+            "time": time.perf_counter() - t0,
+        }
+    return out
+
+
+def run_narmax(systems: list[str], sizes: list[int], n: int, methods, sid, jobs: int) -> dict:
+    """The side-by-side NARMAX table: rates per system, record length and method, with MC standard errors."""
+    results: dict = {}
+    for system in systems:
+        lengths = get_system(system).default_n[:1] if system == "billings" else sizes
+        for n_samples in lengths:
+            seeds = np.random.SeedSequence([MASTER_SEED, 100 + NARMAX_SYSTEMS.index(system), n_samples]).spawn(n)
+            t0 = time.perf_counter()
+            rows = Parallel(n_jobs=jobs)(
+                delayed(run_narmax_realization)(system, n_samples, s, methods, sid) for s in seeds
+            )
+            wall = time.perf_counter() - t0
+            per = {}
+            for label in [m[0] for m in methods] + list(sid):
+                classes = [r[label]["class"] for r in rows]
+                pclasses = [r[label]["process_class"] for r in rows]
+                missing: dict[str, int] = {}
+                spurious: dict[str, int] = {}
+                for r in rows:
+                    for t in r[label]["missing"]:
+                        missing[t] = missing.get(t, 0) + 1
+                    for t in r[label]["extra"]:
+                        spurious[t] = spurious.get(t, 0) + 1
+                p = classes.count("exact") / n
+                per[label] = {
+                    "exact": 100.0 * p,
+                    "exact_se": 100.0 * float(np.sqrt(p * (1 - p) / n)),
+                    "over": 100.0 * classes.count("over") / n,
+                    "under": 100.0 * classes.count("under") / n,
+                    "error": 100.0 * classes.count("error") / n,
+                    "process_exact": 100.0 * pclasses.count("exact") / n,
+                    "mean_time_s": float(np.mean([r[label]["time"] for r in rows])),
+                    "top_spurious": sorted(spurious.items(), key=lambda kv: -kv[1])[:3],
+                    "top_missing": sorted(missing.items(), key=lambda kv: -kv[1])[:3],
+                }
+            key = f"{system}@{n_samples}"
+            results[key] = {"n": n, "N": n_samples, "wall_s": wall, "methods": per}
+            print(f"\n{key}: {n} realizations, {len(parse_spec(get_system(system).default_candidates))} candidates, "
+                  f"{wall:.0f} s wall")
+            head = ("method", "exact", "+-se", "over", "under", "proc", "time/s")
+            print(f"{head[0]:24s} " + " ".join(f"{h:>6s}" for h in head[1:]) + "  errors")
+            for label, r in per.items():
+                err = r["top_missing"][:2] + r["top_spurious"][:2]
+                note = ", ".join(f"{'-' if (t, c) in r['top_missing'] else '+'}{t} {c}" for t, c in err)
+                if r["error"]:
+                    note = f"ERRORS {r['error']:.0f}% " + note
+                print(f"{label:24s} {r['exact']:6.1f} {r['exact_se']:5.1f} {r['over']:6.1f} {r['under']:6.1f} "
+                      f"{r['process_exact']:6.1f} {r['mean_time_s']:7.3f}  {note}")
+            sys.stdout.flush()
+    return results
+
+
 def _calibration_one(i: int, with_refit: bool) -> dict:
     from narmax.selection import SubsetFitter
     from narmax.selection.bootstrap import BootstrapTester
@@ -307,7 +446,32 @@ def main(argv: list[str] | None = None) -> int:
         metavar="R",
         help="instead: the best exact rate a single |t| threshold reaches on billings (R realizations)",
     )
+    ap.add_argument(
+        "--narmax", action="store_true",
+        help="the NARMAX side-by-side table (narmax-a..d at --lengths, billings; narmax methods and SysIdentPy)",
+    )
+    ap.add_argument("--lengths", default="500,2000", help="record lengths of --narmax (default 500,2000)")
+    ap.add_argument(
+        "--no-sysidentpy", action="store_true", help="--narmax without the SysIdentPy methods"
+    )
     args = ap.parse_args(argv)
+    if args.narmax:
+        methods = NARMAX_METHODS
+        if args.methods:
+            keep = set(args.methods.split(","))
+            methods = [m for m in methods if m[0] in keep]
+            sid = tuple(m for m in SYSIDENTPY_METHODS if m in keep)
+        else:
+            sid = () if args.no_sysidentpy else SYSIDENTPY_METHODS
+        systems = list(NARMAX_SYSTEMS) if args.systems == DEFAULT_SYSTEMS else args.systems.split(",")
+        unknown = sorted(set(systems) - set(NARMAX_SYSTEMS))
+        if unknown:
+            ap.error(f"unknown system(s) {', '.join(unknown)}; known: {', '.join(NARMAX_SYSTEMS)}")
+        res = run_narmax(systems, [int(x) for x in args.lengths.split(",")], args.n, methods, sid, args.jobs)
+        if args.json:
+            with open(args.json, "w") as fh:
+                json.dump(res, fh, indent=1)
+        return 0
     if args.ceiling:
         res = ceiling(args.ceiling, args.jobs)
         if args.json:

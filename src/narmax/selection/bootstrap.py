@@ -54,6 +54,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy import stats
 
 from ..data import Record
 from ..errors import NarmaxError, ParameterError
@@ -197,8 +198,10 @@ class BootstrapTester:
         and a Bonferroni level, the plain normal quantile would let the Monte-Carlo error of sd*
         inflate the false-inclusion rate by up to 2× (measured).
         """
-        nu = 1.0 / (1.0 / max(self.n_bootstrap - 1, 1) + 1.0 / max(dof, 1))
-        return t_critical(self.level, nu)
+        return t_critical(self.level, self._nu(dof))
+
+    def _nu(self, dof: int) -> float:
+        return 1.0 / (1.0 / max(self.n_bootstrap - 1, 1) + 1.0 / max(dof, 1))
 
     def resampling_residuals(self, fit: SubModelFit) -> np.ndarray:
         """Residuals to resample: the fit's resampling population, centred and rescaled as configured.
@@ -258,6 +261,8 @@ class BootstrapTester:
         below = np.mean(ts <= 0.0, axis=1)
         above = np.mean(ts >= 0.0, axis=1)
         asl = np.minimum(1.0, 2.0 * np.minimum(below, above))
+        # p value of the decision (for step-down levels): t(ν) tail of θ̂/sd*, the ASL for percentile decisions
+        p_value = asl if self.interval == "percentile" else 2.0 * stats.t.sf(zval, self._nu(fit.dof))
         return Significance(
             order=zval,
             significant=significant,
@@ -267,7 +272,7 @@ class BootstrapTester:
             ci_low=lo,
             ci_high=hi,
             distance=distance,
-            extra={"boot_z": zval, "asl": asl, "boot_mean": ts.mean(axis=1)},
+            extra={"boot_z": zval, "asl": asl, "boot_mean": ts.mean(axis=1), "p_value": p_value},
             interval="bootstrap_percentile",
         )
 

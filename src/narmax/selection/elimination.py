@@ -33,7 +33,8 @@ from ..errors import ParameterError, RankDeficientError
 from ..estimation import ConvergenceWarning, SubModelFit, SubsetFitter
 from ..regressors import Design
 from .forward import frols_preselect
-from .options import CORRECTIONS, OptionParser
+from .levels import CORRECTIONS_STEP_DOWN, StepDownTester
+from .options import OptionParser
 from .results import HistoryStep, SelectionInfo, SelectionResult, SelectionWarning
 
 __all__ = [
@@ -386,7 +387,7 @@ def run_backward(
     -------
     SelectionResult
     """
-    correction = opts.get("correction", "bonferroni", choices=CORRECTIONS)
+    correction = opts.get("correction", "bonferroni", choices=CORRECTIONS_STEP_DOWN)
     removal = opts.get("removal", "all", choices=("all", "least"))
     reentry = opts.get("reentry", "final", choices=("final", "step", "never"))
     preselect = opts.get("preselect", preselect_default, choices=("auto", "always", "never"))
@@ -400,6 +401,8 @@ def run_backward(
     fitter = opts.fitter(design, els_kw, cache)
     m = design.p - len(forced)
     tester = make_tester(fitter, m, correction)
+    if correction == "holm":
+        tester = StepDownTester(tester, alpha, m, forced)
     opts.finish()
     step_kw = dict(els_kw, warn=False)
     warn_list: list[str] = []

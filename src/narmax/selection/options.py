@@ -32,8 +32,8 @@ def per_term_level(alpha: float, correction: str, m: int) -> float:
     ----------
     alpha : float
         Family-wise (``bonferroni``) or per-term (``none``) level.
-    correction : {"bonferroni", "none"}
-        Multiplicity correction.
+    correction : {"bonferroni", "holm", "none"}
+        Multiplicity correction (``holm``: the first step-down level, ``alpha/m``).
     m : int
         Number of candidate terms open to selection.
 
@@ -43,9 +43,10 @@ def per_term_level(alpha: float, correction: str, m: int) -> float:
     """
     if correction == "none":
         return alpha
-    if correction == "bonferroni":
+    if correction in ("bonferroni", "holm"):
+        # holm: the level of the most significant rank, alpha/m (the step-down, selection/levels.py, relaxes it)
         return alpha / max(int(m), 1)
-    raise ParameterError(f"correction must be 'bonferroni' or 'none'; got {correction!r}")
+    raise ParameterError(f"correction must be 'bonferroni', 'holm' or 'none'; got {correction!r}")
 
 
 class OptionParser:

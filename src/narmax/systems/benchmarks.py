@@ -78,12 +78,15 @@ __all__ = [
     "get_system",
     "system_names",
     "PAPER_CANDIDATES",
+    "NARMAX_CANDIDATES",
     "PAPER_SNR_DB",
     "PAPER_N",
 ]
 
 #: The paper's 27-term candidate set (Eq. 22, O = [4 4 4 tanh]).
 PAPER_CANDIDATES = "additive:nu=4,nz=4,ne=4,basis=tanh"
+#: The full cubic candidate set with two noise lags the NARMAX benchmark systems are studied with (286 terms).
+NARMAX_CANDIDATES = "poly:nu=4,nz=4,ne=2,degree=3,umin=1"
 #: The paper's SNR grid in dB (Sec. VI).
 PAPER_SNR_DB: tuple[float, ...] = (20.0, 15.0, 10.0, 5.0)
 #: The paper's identification lengths (Sec. VI): 10,000 … 80,000 in steps of 10,000.
@@ -348,6 +351,71 @@ def _sim_poly_d(u: np.ndarray, e: np.ndarray) -> np.ndarray:  # pragma: no cover
     return z
 
 
+@numba.njit(cache=True)
+def _sim_narmax_a(u: np.ndarray, e: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    z = np.zeros(u.size)
+    for k in range(2, u.size):
+        z[k] = (
+            0.6 * z[k - 1]
+            - 0.2 * z[k - 2]
+            + 0.8 * u[k - 1]
+            + 0.3 * u[k - 1] * z[k - 1]
+            + 0.4 * e[k - 2]
+            + 0.5 * u[k - 2] * e[k - 1]
+            + e[k]
+        )
+    return z
+
+
+@numba.njit(cache=True)
+def _sim_narmax_b(u: np.ndarray, e: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    z = np.zeros(u.size)
+    for k in range(2, u.size):
+        z[k] = (
+            0.4 * z[k - 1]
+            + 0.7 * u[k - 2]
+            - 0.5 * u[k - 1] ** 3
+            + 0.5 * e[k - 1]
+            - 0.4 * e[k - 2]
+            + 0.6 * u[k - 1] * e[k - 1]
+            + e[k]
+        )
+    return z
+
+
+@numba.njit(cache=True)
+def _sim_narmax_c(u: np.ndarray, e: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    z = np.zeros(u.size)
+    for k in range(3, u.size):
+        z[k] = (
+            0.7 * z[k - 1]
+            - 0.3 * z[k - 2]
+            + 0.5 * u[k - 1]
+            + 0.2 * u[k - 3] ** 2
+            + 0.35 * e[k - 1]
+            + 0.45 * u[k - 2] * e[k - 2]
+            + e[k]
+        )
+    return z
+
+
+@numba.njit(cache=True)
+def _sim_narmax_d(u: np.ndarray, e: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    z = np.zeros(u.size)
+    for k in range(4, u.size):
+        z[k] = (
+            0.5 * z[k - 1]
+            - 0.3 * z[k - 3]
+            + 0.6 * u[k - 1]
+            + 0.4 * u[k - 2] * z[k - 2]
+            - 0.35 * u[k - 4] ** 3
+            + 0.4 * e[k - 1]
+            + 0.5 * u[k - 3] * e[k - 2]
+            + e[k]
+        )
+    return z
+
+
 # additive-tanh: A(q) z = 0.6u(n-1) - 0.3u(n-2) + tanh u(n-1) + 0.5 tanh u(n-3) + C(q) e
 _TANH_POLES = np.array([0.8 * np.exp(0.5j), 0.8 * np.exp(-0.5j), 0.6 * np.exp(1.4j), 0.6 * np.exp(-1.4j)])
 _TANH_A = np.real(np.poly(_TANH_POLES))  # 1, A1..A4 of A(q) = 1 + A1 q^-1 + ...
@@ -538,6 +606,54 @@ _POLY_SPECS: dict[str, _PolySpec] = {
         "poly:nu=4,nz=4,ne=0,degree=3,umin=1",
         (500,),
         _sim_poly_d,
+    ),
+    "narmax-a": _PolySpec(
+        "narmax-a",
+        "z(n) = 0.6z(n-1) - 0.2z(n-2) + 0.8u(n-1) + 0.3u(n-1)z(n-1) + 0.4e(n-2) + 0.5u(n-2)e(n-1) + e(n); "
+        "u ~ U(-1,1), e ~ N(0, 0.05^2); 286 cubic candidates with ne=2",
+        ("u(n-1)", "z(n-1)", "z(n-2)", "u(n-1)*z(n-1)", "e(n-2)", "u(n-2)*e(n-1)"),
+        (0.8, 0.6, -0.2, 0.3, 0.4, 0.5),
+        "uniform",
+        0.05,
+        NARMAX_CANDIDATES,
+        (500, 2000),
+        _sim_narmax_a,
+    ),
+    "narmax-b": _PolySpec(
+        "narmax-b",
+        "z(n) = 0.4z(n-1) + 0.7u(n-2) - 0.5u(n-1)^3 + 0.5e(n-1) - 0.4e(n-2) + 0.6u(n-1)e(n-1) + e(n); "
+        "u ~ U(-1,1), e ~ N(0, 0.05^2); 286 cubic candidates with ne=2",
+        ("u(n-2)", "z(n-1)", "u(n-1)^3", "e(n-1)", "e(n-2)", "u(n-1)*e(n-1)"),
+        (0.7, 0.4, -0.5, 0.5, -0.4, 0.6),
+        "uniform",
+        0.05,
+        NARMAX_CANDIDATES,
+        (500, 2000),
+        _sim_narmax_b,
+    ),
+    "narmax-c": _PolySpec(
+        "narmax-c",
+        "z(n) = 0.7z(n-1) - 0.3z(n-2) + 0.5u(n-1) + 0.2u(n-3)^2 + 0.35e(n-1) + 0.45u(n-2)e(n-2) + e(n); "
+        "u ~ N(0,1), e ~ N(0, 0.1^2); 286 cubic candidates with ne=2",
+        ("u(n-1)", "z(n-1)", "z(n-2)", "u(n-3)^2", "e(n-1)", "u(n-2)*e(n-2)"),
+        (0.5, 0.7, -0.3, 0.2, 0.35, 0.45),
+        "normal",
+        0.1,
+        NARMAX_CANDIDATES,
+        (500, 2000),
+        _sim_narmax_c,
+    ),
+    "narmax-d": _PolySpec(
+        "narmax-d",
+        "z(n) = 0.5z(n-1) - 0.3z(n-3) + 0.6u(n-1) + 0.4u(n-2)z(n-2) - 0.35u(n-4)^3 + 0.4e(n-1) + 0.5u(n-3)e(n-2) "
+        "+ e(n); u ~ U(-1,1), e ~ N(0, 0.1^2); poly-d's process terms, 286 cubic candidates with ne=2",
+        ("u(n-1)", "z(n-1)", "z(n-3)", "u(n-2)*z(n-2)", "u(n-4)^3", "e(n-1)", "u(n-3)*e(n-2)"),
+        (0.6, 0.5, -0.3, 0.4, -0.35, 0.4, 0.5),
+        "uniform",
+        0.1,
+        NARMAX_CANDIDATES,
+        (500, 2000),
+        _sim_narmax_d,
     ),
     "additive-tanh": _PolySpec(
         "additive-tanh",
