@@ -186,6 +186,10 @@ NARMAX_METHODS: list[tuple[str, str, dict]] = [
     ("frols+ttest", "frols+ttest", {}),
     ("bootstrap holm", "bootstrap", {"correction": "holm"}),
     ("ttest holm", "ttest", {"correction": "holm"}),
+    ("frols holm", "frols", {"correction": "holm"}),
+    ("bootstrap pem", "bootstrap", {"estimator": "pem"}),
+    ("ttest pem", "ttest", {"estimator": "pem"}),
+    ("frols+ttest pem", "frols+ttest", {"estimator": "pem"}),
 ]
 SYSIDENTPY_METHODS = ("sysidentpy-frols-bic", "sysidentpy-metamss")
 

@@ -18,13 +18,27 @@ Stopping
 ``max_terms`` (default: as many terms as leave ``min_rows_per_term`` rows per term, at most the
 candidate count) — one pass, never a re-run per model size.
 
-Noise terms
------------
-The e-regressors need prediction errors, which need a model.  Pass 1 selects among the process
-(non-noise) candidates only; the selected model is estimated by ELS, its prediction errors
-build the noise columns, and a new forward pass selects among *all* candidates; this repeats
-(ELS warm-started each time) until the selection no longer changes or ``noise_passes`` passes
-have run.
+Noise terms: the extended orthogonal forward regression
+--------------------------------------------------------
+The e-regressors need prediction errors, which need a model (Billings, Chen & Korenberg 1989;
+Billings 2013, Sec. 3.6).  Pass 1 selects among the process (non-noise) candidates only.  Then, with
+``noise_search="alternate"`` (default), two stages alternate until the term set is stable (at most
+``noise_passes`` rounds):
+
+* **noise stage** — the selected process terms are entered first (forced), and the noise candidates
+  ``e(n−k)`` and their products with inputs and outputs, built from the current model's prediction
+  errors, compete for what the process terms leave of the output: a forward search over the noise
+  candidates alone, with the same stopping rule;
+* the model is re-estimated (ELS, or the fitter's estimator; warm-started), its prediction errors
+  rebuild the noise columns;
+* **process stage** — the selected noise terms are entered first and the process candidates are
+  selected afresh, so that a process term that entered in pass 1 only to mimic the noise model
+  (a lagged output standing in for a moving-average term, or an input lag picked up by
+  input-dependent noise) can drop out, and one that the coloured residual masked can enter.
+
+``noise_search="joint"`` is the former scheme: after pass 1, every pass selects among *all*
+candidates at once; noise candidates, whose contribution to the output energy is small, then come
+late in the forward order, after process terms that may stand in for them.
 """
 
 from __future__ import annotations
@@ -37,6 +51,7 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
+from ..errors import ParameterError
 from ..estimation import SubsetFitter
 
 __all__ = ["ForwardPath", "forward_path", "frols_select", "frols_preselect"]
@@ -64,19 +79,27 @@ class ForwardPath:
     rss0: float
     n_forced: int
 
-    def size(self, criterion: str, n: int, err_tol: float, level: float = 0.05) -> int:
-        """Number of columns (including forced ones) chosen by ``criterion``."""
+    def size(
+        self, criterion: str, n: int, err_tol: float, level: float | np.ndarray = 0.05, rank_offset: int = 0
+    ) -> int:
+        """Number of columns (including forced ones) chosen by ``criterion``.
+
+        ``level`` of the ``ftest`` stop: one per-term level, or step-down levels by rank (the ``j``-th
+        free column to enter is tested at ``level[rank_offset + j]``, see :mod:`.levels`).
+        """
         k_all = len(self.order)
         if k_all == self.n_forced:
             return k_all
         if criterion == "ftest":
+            levels = np.atleast_1d(np.asarray(level, dtype=float))
             prev = self.rss0
             for k in range(k_all):
                 rss = self.rss[k]
                 if k >= self.n_forced:
                     dof = n - (k + 1)
                     fval = (prev - rss) / max(rss / max(dof, 1), np.finfo(float).tiny)
-                    if dof < 1 or stats.f.sf(fval, 1, dof) >= level:
+                    lev = levels[min(rank_offset + k - self.n_forced, levels.size - 1)]
+                    if dof < 1 or stats.f.sf(fval, 1, dof) >= lev:
                         return k
                 prev = rss
             return k_all
@@ -194,10 +217,34 @@ def frols_select(
     max_terms: int | None = None,
     min_rows_per_term: float = 10.0,
     noise_passes: int = 4,
-    level: float = 0.05,
+    level: float | np.ndarray = 0.05,
     els_options: dict[str, Any],
+    noise_search: str = "joint",
 ) -> tuple[list[int], ForwardPath, list[dict[str, Any]], np.ndarray | None]:
     """FROLS with the noise-term passes described in the module docstring.
+
+    Parameters
+    ----------
+    fitter : SubsetFitter
+        Fitter of the design.
+    forced : sequence of int
+        Columns always entered first.
+    criterion : {"bic", "aic", "ftest", "err"}
+        Stopping rule.
+    err_tol : float
+        Tolerance of the ``err`` stop.
+    max_terms : int, optional
+        Longest forward path.
+    min_rows_per_term : float
+        Default ``max_terms``: as many terms as leave this many rows per term.
+    noise_passes : int
+        Most rounds of the noise search.
+    level : float or ndarray
+        Per-term level (or step-down levels by rank) of the ``ftest`` stop.
+    els_options : dict
+        Options of the fits between passes.
+    noise_search : {"joint", "alternate"}
+        Joint passes over all candidates (default), or alternating noise and process stages.
 
     Returns
     -------
@@ -206,21 +253,29 @@ def frols_select(
     path : ForwardPath
         The last forward pass.
     passes : list of dict
-        ``{"pass", "selected"}`` per pass.
+        ``{"pass", "stage", "selected"}`` per pass.
     errors : ndarray or None
-        ELS prediction errors of the selected model (None if it has no noise terms).
+        Prediction errors of the selected model (None if the candidates have no noise terms).
     """
+    if noise_search not in ("alternate", "joint"):
+        raise ParameterError(f"noise_search must be 'alternate' or 'joint'; got {noise_search!r}")
     design = fitter.design
     n = fitter.n
+    noise_mask = fitter.noise_mask
     proc = [int(c) for c in fitter.proc]
     all_cols = list(range(design.p))
+    noise_cols = [c for c in all_cols if noise_mask[c]]
     forced = [int(f) for f in forced]
-    has_noise = bool(fitter.noise_mask.any())
+    forced_set = set(forced)
+    has_noise = bool(noise_mask.any())
 
-    def one_pass(cols: list[int], eps: np.ndarray | None) -> tuple[list[int], ForwardPath]:
+    def one_pass(cols: list[int], eps: np.ndarray | None, first: list[int]) -> tuple[list[int], ForwardPath]:
+        # ``first``: entered before the search (forced, then the other stage's terms)
+        cols = list(dict.fromkeys([*first, *cols]))
         mt = max_terms if max_terms is not None else _default_max_terms(fitter, len(cols), min_rows_per_term)
+        mt = max(mt, len(first))
         t, b, rho2, *_ = fitter.compressed(np.asarray(cols, dtype=int), eps)
-        fcols = [f for f in forced if f in cols]
+        fcols = [f for f in first if f in cols]
         path = forward_path(
             t,
             b,
@@ -231,25 +286,43 @@ def frols_select(
             yy=fitter.yy,
             stop_err_tol=err_tol if criterion == "err" else None,
         )
-        k = path.size(criterion, n, err_tol, level)
+        offset = sum(1 for c in fcols if c not in forced_set)  # free terms already chosen: step-down ranks
+        k = path.size(criterion, n, err_tol, level, rank_offset=offset)
         return path.order[:k], path
 
+    def record(i: int, stage: str, sel: list[int]) -> None:
+        passes.append({"pass": i, "stage": stage, "selected": [fitter.names[c] for c in sel]})
+
     passes: list[dict[str, Any]] = []
-    sel, path = one_pass(proc, None)
-    passes.append({"pass": 1, "selected": [fitter.names[c] for c in sel]})
+    sel, path = one_pass(proc, None, forced)
+    record(1, "process", sel)
     eps = None
-    if has_noise:
-        fit = fitter.els(sorted(sel), **els_options)
+    if not has_noise:
+        return sel, path, passes, eps
+    fit = fitter.els(sorted(sel), **els_options)
+    eps = fit.prediction_errors
+    seen = {frozenset(sel)}
+    for i in range(2, noise_passes + 2):
+        if noise_search == "joint":
+            new, path = one_pass(all_cols, eps, forced)
+            record(i, "joint", new)
+        else:
+            keep_proc = [c for c in sel if not noise_mask[c]]
+            stage, path = one_pass(noise_cols, eps, [*forced, *[c for c in keep_proc if c not in forced_set]])
+            noise_sel = [c for c in stage if noise_mask[c] and c not in forced_set]
+            record(i, "noise", stage)
+            if noise_sel:
+                fit = fitter.els(sorted(set(stage)), initial_errors=eps, **els_options)
+                eps = fit.prediction_errors
+            new, path = one_pass(proc, eps, [*forced, *noise_sel])
+            record(i, "process", new)
+        fit = fitter.els(sorted(new), initial_errors=eps, **els_options)
         eps = fit.prediction_errors
-        for i in range(2, noise_passes + 2):
-            new, path = one_pass(all_cols, eps)
-            passes.append({"pass": i, "selected": [fitter.names[c] for c in new]})
-            fit = fitter.els(sorted(new), initial_errors=eps, **els_options)
-            eps = fit.prediction_errors
-            if sorted(new) == sorted(sel):
-                sel = new
-                break
-            sel = new
+        stable = frozenset(new) in seen
+        seen.add(frozenset(new))
+        sel = new
+        if stable:
+            break
     return sel, path, passes, eps
 
 

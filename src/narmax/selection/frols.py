@@ -7,13 +7,18 @@ the fitter's estimator and reported with t statistics on the ELS covariance.  Th
 Options
 -------
 criterion : {"ftest", "bic", "aic", "err"}, default "ftest"
-correction : {"bonferroni", "none"}, default "bonferroni"
-    Level of the ``ftest`` stop (per-term ``alpha/m`` or ``alpha``).
+correction : {"bonferroni", "holm", "none"}, default "bonferroni"
+    Level of the ``ftest`` stop (per-term ``alpha/m``; Holm's step-down ``alpha/(m − j + 1)`` for the
+    ``j``-th free term to enter; or ``alpha``).
 err_tol : float, default 1e-3
     Stop of the ``err`` criterion.
 max_terms : int, optional
 min_rows_per_term : float, default 10
 noise_passes : int, default 4
+    Most rounds of the noise-term search.
+noise_search : {"joint", "alternate"}, default "joint"
+    Noise passes over all candidates at once, or alternating noise and process stages (measured
+    worse) (:mod:`narmax.selection.forward`).
 max_iter, tol, residuals, estimator
     Estimation options.
 """
@@ -22,10 +27,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import ParameterError
 from ..regressors import Design
 from .elimination import finish_result
 from .forward import frols_select
-from .options import CORRECTIONS, OptionParser, per_term_level
+from .levels import CORRECTIONS_STEP_DOWN, holm_levels
+from .options import OptionParser, per_term_level
 from .registry import register_method
 from .results import HistoryStep, SelectionInfo, SelectionResult
 from .ttest import t_test_significance
@@ -40,18 +47,22 @@ def frols_method(
     """FROLS structure detection (see the module docstring for the options)."""
     opts = OptionParser("frols", options)
     criterion = opts.get("criterion", "ftest", choices=("ftest", "bic", "aic", "err"))
-    correction = opts.get("correction", "bonferroni", choices=CORRECTIONS)
+    correction = opts.get("correction", "bonferroni", choices=CORRECTIONS_STEP_DOWN)
     err_tol = opts.get("err_tol", 1e-3, kind=float)
     max_terms = opts.get("max_terms", None)
     if max_terms is not None:
         max_terms = int(max_terms)
     min_rows = opts.get("min_rows_per_term", 10.0, kind=float)
     noise_passes = opts.get("noise_passes", 4, kind=int)
+    if noise_passes < 1:
+        raise ParameterError(f"noise_passes must be >= 1, got {noise_passes}")
+    noise_search = opts.get("noise_search", "joint", choices=("alternate", "joint"))
     els_kw = opts.els()
     opts.finish()
     fitter = opts.fitter(design, els_kw, cache)
     step_kw = dict(els_kw, warn=False)
-    level = per_term_level(alpha, correction, design.p - len(forced))
+    m = design.p - len(forced)
+    level = holm_levels(alpha, m) if correction == "holm" else per_term_level(alpha, correction, m)
     sel, path, passes, eps = frols_select(
         fitter,
         forced,
@@ -62,10 +73,11 @@ def frols_method(
         noise_passes=noise_passes,
         level=level,
         els_options=step_kw,
+        noise_search=noise_search,
     )
     cols = sorted(sel)
     fit = fitter.els(cols, initial_errors=eps, **els_kw)
-    sig = t_test_significance(fit, level, alpha, fitter, "els")
+    sig = t_test_significance(fit, float(np.min(level)), alpha, fitter, "els")
     err_of = dict(zip(path.order, path.err, strict=True))
     history = [
         HistoryStep(
@@ -84,7 +96,8 @@ def frols_method(
         details={
             "criterion": criterion,
             "correction": correction,
-            "per_term_alpha": level if criterion == "ftest" else None,
+            "per_term_alpha": float(np.min(level)) if criterion == "ftest" else None,
+            "noise_search": noise_search,
             "err_tol": err_tol if criterion == "err" else None,
             "passes": passes,
         },
