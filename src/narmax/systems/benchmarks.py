@@ -29,6 +29,23 @@ Every system is an object with
     z(n) = 0.5 z(n−1) − 0.3 z(n−3) + 0.6 u(n−1) + 0.4 u(n−2) z(n−2) − 0.35 u(n−4)³ + e(n); u ~ U(−1, 1),
     e ~ N(0, 0.1²), N = 500; the cubic candidate set ``poly:nu=4,nz=4,ne=0,degree=3,umin=1`` (165 terms, so
     the full model leaves 331 of 496 rows as degrees of freedom).
+``narmax-a``, ``narmax-b``, ``narmax-c``, ``narmax-d``
+    NARMAX systems with moving-average and input × noise terms, studied with the full cubic set
+    ``poly:nu=4,nz=4,ne=2,degree=3,umin=1`` (286 terms, :data:`NARMAX_CANDIDATES`) at N = 500 and 2,000
+    (issue 12; lags and coefficients differ from Billings' example):
+
+    * ``narmax-a``: z(n) = 0.6z(n−1) − 0.2z(n−2) + 0.8u(n−1) + 0.3u(n−1)z(n−1) + 0.4e(n−2) + 0.5u(n−2)e(n−1)
+      + e(n); u ~ U(−1, 1), e ~ N(0, 0.05²);
+    * ``narmax-b``: z(n) = 0.4z(n−1) + 0.7u(n−2) − 0.5u(n−1)³ + 0.5e(n−1) − 0.4e(n−2) + 0.6u(n−1)e(n−1) + e(n);
+      u ~ U(−1, 1), e ~ N(0, 0.05²) (two MA terms);
+    * ``narmax-c``: z(n) = 0.7z(n−1) − 0.3z(n−2) + 0.5u(n−1) + 0.2u(n−3)² + 0.35e(n−1) + 0.45u(n−2)e(n−2) + e(n);
+      u ~ N(0, 1), e ~ N(0, 0.1²);
+    * ``narmax-d``: ``poly-d``'s process terms + 0.4e(n−1) + 0.5u(n−3)e(n−2); u ~ U(−1, 1), e ~ N(0, 0.1²).
+
+    The noise terms' identifiability does not depend on the noise level (a term c·e(n−k) changes the
+    one-step prediction by c·e, in proportion to e), only on c and the input's spread: in the true
+    model at N = 500 their t statistics are about 5–13 (e(n−2) of ``narmax-b`` and the u·e terms the
+    weakest), against 3.8 for the Bonferroni level 0.05/286.
 ``additive-tanh``
     A(q) z(n) = 0.6 u(n−1) − 0.3 u(n−2) + tanh u(n−1) + 0.5 tanh u(n−3) + C(q) e(n): 4th-order linear
     dynamics (poles 0.8e^(±0.5i), 0.6e^(±1.4i)) driven through u and tanh u, coloured noise
@@ -446,7 +463,7 @@ class _PolySpec:
 
 
 class PolynomialBenchmark(KnownSystem):
-    """A NARMAX system with equation-error noise: ``poly-a``, ``poly-b``, ``billings``, ``poly-d``, ``additive-tanh``.
+    """A NARMAX system with equation-error noise: ``poly-*``, ``billings``, ``narmax-*``, ``additive-tanh``.
 
     Polynomial terms, or the additive tanh terms of ``additive-tanh``; the innovation ``e`` is white
     Gaussian and enters the recursion.
@@ -682,7 +699,8 @@ def system_names() -> list[str]:
     Returns
     -------
     list of str
-        ``["additive-tanh", "aeroelastic", "billings", "poly-a", "poly-b", "poly-d"]``.
+        ``["additive-tanh", "aeroelastic", "billings", "narmax-a", "narmax-b", "narmax-c", "narmax-d", "poly-a",
+        "poly-b", "poly-d"]``.
     """
     return sorted(["aeroelastic", *_POLY_SPECS])
 
@@ -694,7 +712,7 @@ def get_system(name: str) -> KnownSystem:
     ----------
     name : str
         ``"aeroelastic"``, ``"poly-a"``, ``"poly-b"``, ``"billings"`` (alias ``"poly-c"``), ``"poly-d"``,
-        ``"additive-tanh"``; case-insensitive.
+        ``"narmax-a"`` … ``"narmax-d"``, ``"additive-tanh"``; case-insensitive.
 
     Returns
     -------
