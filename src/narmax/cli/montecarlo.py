@@ -26,7 +26,7 @@ DEFAULT_METHODS_TEXT = "bootstrap,ttest,stepwise"
 @click.command(name="montecarlo", context_settings={"help_option_names": ["-h", "--help"]})
 @click.option("--system", default="aeroelastic", show_default=True,
               help="Known-structure system: aeroelastic, poly-a, poly-b, poly-d, billings (alias poly-c), "
-                   "additive-tanh.")
+                   "narmax-a, narmax-b, narmax-c, narmax-d, additive-tanh.")
 @click.option("--snr-db", "snr_text", default=None,
               help="SNR grid in dB, comma separated; 'none' = stated noise level.  "
                    "[default: the system's; aeroelastic 20,15,10,5; polynomial systems none]")
