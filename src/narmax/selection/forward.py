@@ -54,7 +54,7 @@ from scipy import stats
 from ..errors import ParameterError
 from ..estimation import SubsetFitter
 
-__all__ = ["ForwardPath", "forward_path", "frols_select", "frols_preselect"]
+__all__ = ["ForwardPath", "forward_path", "frols_select", "frols_preselect", "prune_path"]
 
 
 @dataclass
@@ -204,6 +204,62 @@ def forward_path(
     return ForwardPath(order, np.array(errs), np.array(rsss), rss0, min(len(forced_pos), len(order)))
 
 
+def prune_path(
+    fitter: SubsetFitter,
+    selected: Sequence[int],
+    eps: np.ndarray | None,
+    forced: Sequence[int],
+    level: float | np.ndarray,
+) -> list[int]:
+    """Backward pruning of a forward selection: drop terms whose partial F fails in the final model.
+
+    Forward selection cannot undo an early entry: a lagged input that explains the output before the
+    lagged output enters (z(n−1) carries u(n−2)) stays in the model although it adds nothing once
+    the right terms are in.  Here the least significant free term of the selected model (partial F
+    of least squares, the noise columns built from ``eps`` — the statistic of the F-test stop) is
+    removed while its p value is at least the level of its rank, and the reduced model re-solved
+    from the same compressed columns (no O(N) work).
+
+    Parameters
+    ----------
+    fitter : SubsetFitter
+        Fitter of the design.
+    selected : sequence of int
+        Columns chosen by the forward pass (order of entry).
+    eps : ndarray or None
+        Prediction errors the noise columns are built from.
+    forced : sequence of int
+        Columns never removed.
+    level : float or ndarray
+        Per-term level, or step-down levels by rank (the least significant of ``k`` free terms is
+        tested at ``level[k − 1]``).
+
+    Returns
+    -------
+    list of int
+        The kept columns, in order of entry.
+    """
+    forced_set = {int(f) for f in forced}
+    keep = [int(c) for c in selected]
+    levels = np.atleast_1d(np.asarray(level, dtype=float))
+    if not keep:
+        return keep
+    fit = fitter.ls(np.array(sorted(keep), dtype=int), eps)
+    while True:
+        cols = [int(c) for c in fit.cols]
+        free = [i for i, c in enumerate(cols) if c not in forced_set]
+        if not free or fit.dof < 1:
+            return [c for c in keep if c in set(cols)]
+        se = fit.std_errors()
+        with np.errstate(divide="ignore", invalid="ignore"):
+            fval = np.where(se > 0, (fit.theta / se) ** 2, np.inf)
+        worst = min(free, key=lambda i: fval[i])
+        lev = levels[min(len(free) - 1, levels.size - 1)]
+        if stats.f.sf(fval[worst], 1, fit.dof) < lev:
+            return [c for c in keep if c in set(cols)]
+        fit = fitter.refit(fit, np.array([c for i, c in enumerate(cols) if i != worst], dtype=int))
+
+
 def _default_max_terms(fitter: SubsetFitter, n_cols: int, min_rows_per_term: float) -> int:
     return max(1, min(n_cols, int(fitter.n // max(min_rows_per_term, 1.0)), fitter.n - 1))
 
@@ -220,6 +276,7 @@ def frols_select(
     level: float | np.ndarray = 0.05,
     els_options: dict[str, Any],
     noise_search: str = "joint",
+    prune: bool = False,
 ) -> tuple[list[int], ForwardPath, list[dict[str, Any]], np.ndarray | None]:
     """FROLS with the noise-term passes described in the module docstring.
 
@@ -245,6 +302,9 @@ def frols_select(
         Options of the fits between passes.
     noise_search : {"joint", "alternate"}
         Joint passes over all candidates (default), or alternating noise and process stages.
+    prune : bool, default False
+        After every pass, drop the terms whose partial F fails at ``level`` in the selected model
+        (:func:`prune_path`; meant for the ``ftest`` stop).
 
     Returns
     -------
@@ -288,7 +348,10 @@ def frols_select(
         )
         offset = sum(1 for c in fcols if c not in forced_set)  # free terms already chosen: step-down ranks
         k = path.size(criterion, n, err_tol, level, rank_offset=offset)
-        return path.order[:k], path
+        chosen = path.order[:k]
+        if prune:
+            chosen = prune_path(fitter, chosen, eps, forced, level)
+        return chosen, path
 
     def record(i: int, stage: str, sel: list[int]) -> None:
         passes.append({"pass": i, "stage": stage, "selected": [fitter.names[c] for c in sel]})

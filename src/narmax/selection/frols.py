@@ -16,6 +16,9 @@ max_terms : int, optional
 min_rows_per_term : float, default 10
 noise_passes : int, default 4
     Most rounds of the noise-term search.
+prune : bool, default True with ``criterion="ftest"``
+    After every forward pass, drop terms whose partial F fails at the per-term level in the selected
+    model (:func:`narmax.selection.forward.prune_path`): an early entry made redundant by later ones.
 noise_search : {"joint", "alternate"}, default "joint"
     Noise passes over all candidates at once, or alternating noise and process stages (measured
     worse) (:mod:`narmax.selection.forward`).
@@ -57,6 +60,7 @@ def frols_method(
     if noise_passes < 1:
         raise ParameterError(f"noise_passes must be >= 1, got {noise_passes}")
     noise_search = opts.get("noise_search", "joint", choices=("alternate", "joint"))
+    prune = opts.get("prune", criterion == "ftest", choices=(True, False))
     els_kw = opts.els()
     opts.finish()
     fitter = opts.fitter(design, els_kw, cache)
@@ -74,6 +78,7 @@ def frols_method(
         level=level,
         els_options=step_kw,
         noise_search=noise_search,
+        prune=bool(prune),
     )
     cols = sorted(sel)
     fit = fitter.els(cols, initial_errors=eps, **els_kw)
@@ -98,6 +103,7 @@ def frols_method(
             "correction": correction,
             "per_term_alpha": float(np.min(level)) if criterion == "ftest" else None,
             "noise_search": noise_search,
+            "prune": bool(prune),
             "err_tol": err_tol if criterion == "err" else None,
             "passes": passes,
         },
