@@ -144,3 +144,16 @@ def test_new_systems_are_stable_and_described():
         assert np.all(np.isfinite(real.z)) and np.abs(real.z).max() < 20
         short = system.simulate(400, None, 0)
         assert set(terms) <= set(Design(parse_spec(NARMAX_CANDIDATES).terms, short.record).term_names)
+
+
+def test_frols_prunes_an_early_entry():
+    """narmax-a: u(n-2) explains the output before z(n-1) (which carries 0.8·u(n-2)) enters; pruned later."""
+    real = get_system("narmax-a").simulate(500, None, np.random.SeedSequence([20_240_613, 100, 500]).spawn(1)[0])
+    design = Design(parse_spec(NARMAX_CANDIDATES).terms, real.record)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        plain = select_structure(design, "frols", prune=False)
+        pruned = select_structure(design, "frols")
+    assert "u(n-2)" in names(design, plain)
+    assert names(design, pruned) == set(real.terms)
+    assert pruned.info["prune"] is True
