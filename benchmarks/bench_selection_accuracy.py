@@ -204,6 +204,8 @@ def _sysidentpy_terms(codes: np.ndarray) -> set[str]:
         for c in (int(c) for c in row):
             if c == 0:
                 continue
+            if c // 1000 not in (1, 2):
+                raise ValueError(f"unexpected SysIdentPy regressor code {c} (only y and x1 lags are candidates)")
             factors.append(f"{'z' if c // 1000 == 1 else 'u'}(n-{c % 1000})")
         out.add(str(Term.parse("*".join(factors))) if factors else "1")
     return out
