@@ -470,7 +470,10 @@ def test_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_benchmark_systems() -> None:
-    assert system_names() == ["additive-tanh", "aeroelastic", "billings", "poly-a", "poly-b", "poly-d"]
+    assert system_names() == [
+        "additive-tanh", "aeroelastic", "billings", "narmax-a", "narmax-b", "narmax-c", "narmax-d",
+        "poly-a", "poly-b", "poly-d",
+    ]
     assert get_system("poly-c") is get_system("billings")
     with pytest.raises(ParameterError, match="unknown system"):
         get_system("pendulum")
