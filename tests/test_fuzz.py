@@ -162,7 +162,9 @@ def test_csv_reader_counts_fields_and_names_the_row(tmp_path_factory, case):
         df = read_table(path)
     except NarmaxError as exc:
         message = str(exc)
-        if "field(s), expected" in message and not numeric_header:
+        # without a visible separator the reader splits on white space, where a trailing tab is no field
+        # (a later row may then be the first one it counts wrong)
+        if "field(s), expected" in message and not numeric_header and visible:
             assert first_bad is not None and message.startswith(f"row {first_bad[0]} of "), (message, first_bad)
             assert f"(line {first_bad[1]})" in message, (message, first_bad)
         return

@@ -186,3 +186,31 @@ def test_model_files_written_before_the_estimator_was_recorded_still_load():
     model = NarmaxModel.from_dict(legacy)
     assert model.interval == "t" and {"t", "p"} <= set(model.summary_frame().columns)
     assert NarmaxModel.from_dict(model.to_dict()).to_dict() == model.to_dict()
+
+
+def test_one_step_figures_leave_out_the_start_up_of_the_error_recursion():
+    """A noise polynomial with a root at 0.98 rings for ⌈log 1e-4 / log 0.98⌉ = 456 samples from its zero start."""
+    from narmax.terms import parse_terms
+
+    rng = np.random.default_rng(1)
+    n = 4000
+    u = rng.standard_normal(n)
+    e = rng.standard_normal(n)
+    z = np.zeros(n)
+    for i in range(1, n):
+        z[i] = 0.98 * z[i - 1] + u[i - 1] + e[i] - 0.98 * e[i - 1]  # output noise: C = A
+    z[:50] += 40.0  # a start the zero pre-sample errors cannot know: it rings through 1/C
+    terms = parse_terms(["z(n-1)", "u(n-1)", "e(n-1)"])
+    model = NarmaxModel(terms, np.array([0.98, 1.0, -0.98]))
+    assert model.one_step_burn_in() == 456
+    pred = model.evaluate((u, z))
+    fit = pred.fit()
+    assert fit["one_step_skipped"] == 456
+    scored = pred.one_step_scored
+    assert not scored[: 1 + 456].any() and scored[1 + 456 :].all()
+    from narmax.metrics import vaf
+
+    assert fit["one_step_vaf"] == pytest.approx(vaf(z[457:], pred.one_step[457:]))
+    assert fit["one_step_vaf"] > vaf(z[1:], pred.one_step[1:]) + 5.0  # the start-up did dominate
+    no_noise = NarmaxModel(terms[:2], np.array([0.98, 1.0]))
+    assert no_noise.one_step_burn_in() == 0 and no_noise.fit_metrics((u, z))["one_step_skipped"] == 0

@@ -46,6 +46,11 @@ class Prediction:
         Samples left out of every figure (the warm-up of all records).
     initial_samples : int
         Samples the initial states were fitted to (0 with ``initial="measured"`` or without output lags).
+    one_step_scored : ndarray of bool, optional
+        Samples the one-step figures are computed on (default: all predicted samples).  A model with
+        noise terms starts its error recursion from zero pre-sample errors; through the inverse noise
+        model that start-up transient rings for ⌈log 10⁻⁴ / log ρ⌉ samples (ρ: the largest root of the
+        noise polynomial), which are left out of the one-step figures (at most a fifth of each record).
     """
 
     measured: np.ndarray
@@ -56,6 +61,7 @@ class Prediction:
     initial: str = "measured"
     skipped: int = 0
     initial_samples: int = 0
+    one_step_scored: np.ndarray | None = None
 
     def fit(self) -> dict[str, Any]:
         """The labelled percent-fit figures (contract §4) and how they were computed.
@@ -64,11 +70,18 @@ class Prediction:
         -------
         dict
             ``one_step_vaf``, ``free_run_vaf``, ``one_step_nrmse_fit``, ``free_run_nrmse_fit`` (percent), and
-            ``initial`` (``"measured"`` / ``"estimate"``), ``skipped`` (samples left out: the warm-up) and
-            ``initial_samples`` (samples the free run's initial state was fitted to).
+            ``initial`` (``"measured"`` / ``"estimate"``), ``skipped`` (samples left out: the warm-up),
+            ``initial_samples`` (samples the free run's initial state was fitted to) and
+            ``one_step_skipped`` (further samples left out of the one-step figures: the start-up of the
+            error recursion of a model with noise terms).
         """
-        return {**fit_report(self.measured, self.one_step, self.free_run), "initial": self.initial,
-                "skipped": int(self.skipped), "initial_samples": int(self.initial_samples)}
+        one_step = self.one_step
+        extra = 0
+        if self.one_step_scored is not None:
+            one_step = np.where(self.one_step_scored, one_step, np.nan)
+            extra = int(np.count_nonzero(~self.one_step_scored & ~np.isnan(self.one_step)))
+        return {**fit_report(self.measured, one_step, self.free_run), "initial": self.initial, "skipped": int(self.skipped),
+                "initial_samples": int(self.initial_samples), "one_step_skipped": extra}
 
 
 @dataclass
@@ -321,6 +334,8 @@ class NarmaxModel:
         records = self._centred(users)
         outs = [one_step_record(self.terms, self.coefficients, r, s) for r in records]
         sims, fitted = self._free_runs(records, s, initial, window)
+        burn = self.one_step_burn_in()
+        scored = np.concatenate([np.arange(r.n_samples) >= s + min(burn, (r.n_samples - s) // 5) for r in records])
         return Prediction(
             measured=np.concatenate([r.z for r in users]),
             one_step=np.concatenate([o[0] for o in outs]) + self.output_offset,
@@ -330,7 +345,28 @@ class NarmaxModel:
             initial=initial if self.output_lag else "measured",
             skipped=s * len(records),
             initial_samples=fitted,
+            one_step_scored=scored,
         )
+
+    def one_step_burn_in(self) -> int:
+        """Samples the error recursion of the one-step prediction needs to forget its zero start.
+
+        ⌈log 10⁻⁴ / log ρ⌉ with ρ the largest root modulus of the noise polynomial 1 + Σ c_k q⁻ᵏ of the
+        linear noise terms (clipped to [0.5, 0.9995], the rule of the prediction-error criterion); 0 for a
+        model without linear noise terms.  :meth:`evaluate` leaves these samples (at most a fifth of each
+        record) out of the one-step figures.
+        """
+        from types import SimpleNamespace
+
+        from .estimation.error_filter import spectral_radius
+        from .estimation.pem import BURN_IN_DECAY
+
+        holder = SimpleNamespace(terms=self.terms)
+        rho = spectral_radius(holder, np.arange(len(self.terms)), np.asarray(self.coefficients, dtype=float), "e")
+        if rho == 0.0:
+            return 0
+        rho = min(max(rho, 0.5), 0.9995)
+        return int(np.ceil(np.log(BURN_IN_DECAY) / np.log(rho)))
 
     def fit_metrics(self, data, *, initial: str = "estimate", window: int | None = INITIAL_WINDOW) -> dict[str, Any]:
         """The labelled fit figures on data and how they were computed (:meth:`Prediction.fit`).
