@@ -80,8 +80,8 @@ class Prediction:
         if self.one_step_scored is not None:
             one_step = np.where(self.one_step_scored, one_step, np.nan)
             extra = int(np.count_nonzero(~self.one_step_scored & ~np.isnan(self.one_step)))
-        return {**fit_report(self.measured, one_step, self.free_run), "initial": self.initial, "skipped": int(self.skipped),
-                "initial_samples": int(self.initial_samples), "one_step_skipped": extra}
+        return {**fit_report(self.measured, one_step, self.free_run), "initial": self.initial,
+                "skipped": int(self.skipped), "initial_samples": int(self.initial_samples), "one_step_skipped": extra}
 
 
 @dataclass
