@@ -58,7 +58,7 @@ def test_fit_none_writes_contract_json(csv, tmp_path, capsys):
         assert key in res, key
     assert res["inputs"] == ["force"] and res["output"] == "accel" and res["n_samples"] == 1000
     assert set(res["fit"]) == {"one_step_vaf", "free_run_vaf", "one_step_nrmse_fit", "free_run_nrmse_fit", "initial",
-                               "skipped", "initial_samples"}
+                               "skipped", "initial_samples", "one_step_skipped"}
     assert res["fit"]["initial"] == "estimate" and res["fit"]["skipped"] == 2
     assert res["stability"]["bounded"] is True
     np.testing.assert_allclose(res["coefficients"], [0.5, 1.0, 0.1, 0.5, 0.1], atol=0.08)

@@ -18,7 +18,7 @@ from narmax.systems.aeroelastic import flight_test_scenario
 CONTRACT_KEYS = ("method", "alpha", "n_bootstrap", "seed", "inputs", "output", "n_samples", "candidates", "terms",
                  "coefficients", "std_errors", "ci_low", "ci_high", "fit", "validation_fit", "history", "elapsed_s")
 FIT_KEYS = {"one_step_vaf", "free_run_vaf", "one_step_nrmse_fit", "free_run_nrmse_fit", "initial", "skipped",
-            "initial_samples"}
+            "initial_samples", "one_step_skipped"}
 GRID = {"su": "0.1,0.3", "sz": "0.5,1.0", "se": "0.5,1.0"}
 
 
