@@ -231,3 +231,11 @@ def test_pem_fit_leaves_a_start_whose_gradient_filter_is_unstable():
     fit = pem_fit(fitter, cols, theta0)
     assert np.all(np.isfinite(fit.theta))
     np.testing.assert_allclose(fit.theta[:2], [0.5, 1.0], atol=0.05)
+
+
+def test_a_gradient_whose_gram_overflows_is_not_finite():
+    from narmax.estimation.pem import _finite_gram
+
+    assert _finite_gram(np.ones((5, 2)))
+    assert not _finite_gram(np.full((5, 2), 1e200))  # finite entries, GᵀG overflows
+    assert not _finite_gram(np.array([[np.inf, 1.0]]))
