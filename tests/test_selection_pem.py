@@ -234,8 +234,8 @@ def test_pem_fit_leaves_a_start_whose_gradient_filter_is_unstable():
 
 
 def test_a_gradient_whose_gram_overflows_is_not_finite():
-    from narmax.estimation.pem import _finite_gram
+    from narmax.estimation.pem import _gram
 
-    assert _finite_gram(np.ones((5, 2)))
-    assert not _finite_gram(np.full((5, 2), 1e200))  # finite entries, GᵀG overflows
-    assert not _finite_gram(np.array([[np.inf, 1.0]]))
+    assert np.all(np.isfinite(_gram(np.ones((5, 2)))))
+    assert not np.all(np.isfinite(_gram(np.full((5, 2), 1e200))))  # finite entries, GᵀG overflows
+    assert not np.all(np.isfinite(_gram(np.array([[np.inf, 1.0], [0.0, 1.0]]))))

@@ -303,18 +303,17 @@ def _fill_noise_columns(design: Design, cols: np.ndarray, eps: np.ndarray, psi: 
         psi[:, pos] = design.matrix(eps, cols[pos])
 
 
-def _finite_gram(g: np.ndarray) -> bool:
-    """Whether GᵀG of a gradient matrix is finite (finite entries can still overflow in the product)."""
-    if not np.all(np.isfinite(g)):
-        return False
-    with np.errstate(over="ignore", invalid="ignore"):
-        return bool(np.all(np.isfinite(np.einsum("ij,ij->j", g, g))))
+def _gram(g: np.ndarray) -> np.ndarray:
+    """GᵀG of a gradient matrix; non-finite where G has a non-finite entry or the product overflows."""
+    with np.errstate(over="ignore", invalid="ignore"):  # an exploding gradient is judged (and named) by the caller
+        return g.T @ g
 
 
-def _scaled_cholesky(g: np.ndarray, names: list[str]) -> tuple[np.ndarray, np.ndarray]:
-    """Column norms s and the upper Cholesky factor of (G/s)ᵀ(G/s); raise on dependent columns."""
-    with np.errstate(over="ignore", invalid="ignore"):  # an exploding gradient is reported below, by name
-        gram = g.T @ g
+def _scaled_cholesky(gram: np.ndarray, names: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Column norms s and the upper Cholesky factor of the scaled Gram matrix; raise on dependent columns.
+
+    ``gram`` is GᵀG (:func:`_gram`) of the gradient G; the factor is that of (G/s)ᵀ(G/s).
+    """
     s = np.sqrt(np.diag(gram).copy())
     if not np.all(np.isfinite(s)) or np.any(s == 0.0):
         bad = [names[j] for j in np.flatnonzero(~np.isfinite(s) | (s == 0.0))]
@@ -478,12 +477,14 @@ def pem_fit(
     it = 0
     psi = _regressor_buffer(design, cols)
     g, lags, a = _gradient_matrix(design, cols, theta, eps, keep, psi)
-    if not _finite_gram(g) and noise.any() and theta is not quiet:
+    gram = _gram(g)
+    if not np.all(np.isfinite(gram)) and noise.any() and theta is not quiet:
         # the error filter 1/C of the start is unstable (its energy can still be finite on a short
         # record): the quiet start has no error feedback, so its gradient is Ψ itself
         theta, eps, v = quiet, eps_q, v_q
         g, lags, a = _gradient_matrix(design, cols, theta, eps, keep, psi)
-    s, r = _scaled_cholesky(g, names)
+        gram = _gram(g)
+    s, r = _scaled_cholesky(gram, names)
     for it in range(1, max_iter + 1):  # noqa: B007 - reported after the loop
         rhs = (g.T @ eps) / s
         delta = scipy.linalg.cho_solve((r, False), rhs, check_finite=False) / s
@@ -511,10 +512,11 @@ def pem_fit(
             converged = True
             break
         g_new, lags_new, a_new = _gradient_matrix(design, cols, theta, eps, keep, psi)
-        if not _finite_gram(g_new):
-            break  # linearised recursion unstable here: keep the estimate, not converged
+        gram = _gram(g_new)
+        if not np.all(np.isfinite(gram)):
+            break  # linearised recursion unstable here (or its Gram overflows): keep the estimate, not converged
         g, lags, a = g_new, lags_new, a_new
-        s, r = _scaled_cholesky(g, names)
+        s, r = _scaled_cholesky(gram, names)
     if v > divergence_limit(fitter.yy):
         raise divergence_error(it, v)
     return PemFit(
