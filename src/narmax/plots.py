@@ -28,6 +28,8 @@ from typing import Any
 import numpy as np
 
 from .errors import DataError, ParameterError
+from .figures import MEASURED as _MEASURED
+from .figures import PREDICTED as _PREDICTED
 
 __all__ = [
     "record_time",
@@ -39,8 +41,6 @@ __all__ = [
     "plot_scale_search",
 ]
 
-_MEASURED = {"color": "0.25", "lw": 0.8}
-_PREDICTED = {"color": "tab:red", "lw": 0.9}
 _INPUT = {"color": "tab:blue", "lw": 0.7}
 
 
