@@ -25,17 +25,20 @@ def shared_data() -> Path:
 @pytest.fixture(scope="module")
 def dask_cluster() -> Iterator[Any]:
     """A LocalCluster of two single-threaded worker processes on 127.0.0.1 (distributed is a test dependency)."""
+    import dask
     import distributed
 
-    cluster = distributed.LocalCluster(
-        n_workers=2,
-        threads_per_worker=1,
-        processes=True,
-        host="127.0.0.1",
-        dashboard_address=None,
-        scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},  # health routes only, free port
-        silence_logs=logging.ERROR,
-    )
+    # started as docs/montecarlo.md tells a cluster to be started: without Dask's malloc trimming
+    with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
+        cluster = distributed.LocalCluster(
+            n_workers=2,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+            scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},  # health routes only, free port
+            silence_logs=logging.ERROR,
+        )
     try:
         yield cluster
     finally:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import pickle
 import time
 from pathlib import Path
@@ -179,3 +180,39 @@ def test_invalid_arguments() -> None:
 def test_progress_bar_runs() -> None:
     res = run_tasks(draw, make_tasks(3), progress=True, desc="demo")
     assert res == expected(3)
+
+
+def worker_trim_setting(arg: dict[str, Any]) -> dict[str, Any]:
+    """The glibc trim setting of the process that runs the task."""
+    return {"trim": os.environ.get("MALLOC_TRIM_THRESHOLD_")}
+
+
+def test_local_dask_workers_start_without_malloc_trimming(dask_cluster: Any) -> None:
+    # Dask's default MALLOC_TRIM_THRESHOLD_=65536 makes a realization take ~2x the CPU time; the
+    # LocalCluster that run_tasks starts must not pass it on, even after another LocalCluster (the
+    # fixture's, started with Dask's defaults) has left it in this process's environment.
+    res = run_tasks(worker_trim_setting, [("a", {}), ("b", {})], scheduler="local:2", progress=False)
+    assert [r["trim"] for r in res.values()] == [None, None]
+
+
+def test_remote_dask_workers_with_malloc_trimming_are_reported() -> None:
+    import logging
+
+    import distributed
+
+    from narmax.studies.runner import DaskWorkerWarning
+
+    # a cluster started with Dask's defaults, as `dask worker` does without narmax's recommended config;
+    # its nanny leaves the variable in this process's environment, which must not reach other tests
+    saved = os.environ.get("MALLOC_TRIM_THRESHOLD_")
+    try:
+        with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                      dashboard_address=None, silence_logs=logging.ERROR) as cluster:
+            with pytest.warns(DaskWorkerWarning, match="MALLOC_TRIM_THRESHOLD_=65536"):
+                res = run_tasks(worker_trim_setting, [("a", {})], scheduler=cluster.scheduler_address,
+                                progress=False)
+    finally:
+        os.environ.pop("MALLOC_TRIM_THRESHOLD_", None)
+        if saved is not None:
+            os.environ["MALLOC_TRIM_THRESHOLD_"] = saved
+    assert res["a"]["trim"] == "65536"

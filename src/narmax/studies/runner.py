@@ -35,11 +35,13 @@ a JSON round trip, so a freshly computed result is identical to the same result 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
 import threading
 import time
+import warnings
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -341,6 +343,42 @@ def _check_address(address: str) -> None:
         ) from None
 
 
+#: The Dask setting that starts worker processes with ``MALLOC_TRIM_THRESHOLD_`` (see :func:`_dask`).
+_TRIM_KEY = "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_"
+
+
+class DaskWorkerWarning(UserWarning):
+    """The workers of a Dask cluster are configured in a way that slows narmax's tasks down."""
+
+
+@contextlib.contextmanager
+def _without_env(name: str) -> Iterator[None]:
+    """Remove an environment variable of this process for the duration of the block."""
+    saved = os.environ.pop(name, None)
+    try:
+        yield
+    finally:
+        if saved is not None:
+            os.environ[name] = saved
+
+
+def _warn_if_trimming(client: Any) -> None:
+    """Warn when the workers of a running cluster were started with Dask's memory-trimming default."""
+    try:
+        values = client.run(os.environ.get, "MALLOC_TRIM_THRESHOLD_")
+    except Exception:  # noqa: BLE001 - a check, never a reason to fail the study
+        return
+    trimming = sorted(str(v) for v in values.values() if v is not None)
+    if trimming:
+        warnings.warn(
+            f"{len(trimming)} of {len(values)} Dask workers run with MALLOC_TRIM_THRESHOLD_={trimming[0]} "
+            "(Dask's default), which makes each realization take about twice the CPU time; start the "
+            "workers with a Dask config that unsets it (docs/montecarlo.md, 'Running on a cluster')",
+            DaskWorkerWarning,
+            stacklevel=3,
+        )
+
+
 def _dask(
     func: Callable[[Any], Any],
     pending: list[tuple[str, Any]],
@@ -349,6 +387,7 @@ def _dask(
     connect_timeout: float,
 ) -> Iterator[tuple[str, Any]]:
     try:
+        import dask
         from distributed import Client, LocalCluster, as_completed
     except ImportError as exc:
         raise NarmaxError("a Dask scheduler needs the 'distributed' package (pip install 'narmax[dask]')") from exc
@@ -360,15 +399,22 @@ def _dask(
     futures: list[Any] = []
     try:
         if n_local is not None:
-            cluster = LocalCluster(
-                n_workers=n_local,
-                threads_per_worker=1,
-                processes=True,
-                host="127.0.0.1",
-                dashboard_address=None,
-                scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},  # health routes only, free port
-                silence_logs=logging.CRITICAL,  # task errors are re-raised here anyway
-            )
+            # Dask's nanny starts workers with MALLOC_TRIM_THRESHOLD_=65536, which switches off glibc's
+            # dynamic mmap threshold: every temporary array above 128 KiB is then mapped and faulted in
+            # afresh, and a realization takes 2-2.5x the CPU time it takes in a loky worker (measured,
+            # benchmarks/bench_dask_overhead.py).  Trimming returns memory between tasks, which a study does
+            # not need.  The variable is also kept out of this process's environment while the workers start:
+            # an earlier LocalCluster's nanny may have left it there, and spawned workers inherit it.
+            with dask.config.set({_TRIM_KEY: None}), _without_env("MALLOC_TRIM_THRESHOLD_"):
+                cluster = LocalCluster(
+                    n_workers=n_local,
+                    threads_per_worker=1,
+                    processes=True,
+                    host="127.0.0.1",
+                    dashboard_address=None,
+                    scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},  # health routes only, free port
+                    silence_logs=logging.CRITICAL,  # task errors are re-raised here anyway
+                )
             client = Client(cluster, set_as_default=False)
         else:
             _check_address(scheduler)
@@ -383,6 +429,7 @@ def _dask(
                 raise NarmaxError(
                     f"cannot reach Dask scheduler at {scheduler} (no answer within {connect_timeout:g} s{detail})"
                 ) from None
+            _warn_if_trimming(client)
         keys = [k for k, _ in pending]
         args = [a for _, a in pending]
         limits = [current_limits().to_dict()] * len(pending)
