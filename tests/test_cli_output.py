@@ -280,3 +280,14 @@ def test_demo_writes_its_folder_as_a_set(tmp_path, capsys):
     assert payload == json.loads((tmp_path / "d.json").read_text())
     assert payload["figures"] == [str(folder / "fig2_io_slice.png"), str(folder / "validation_free_run.png")]
     assert np.isfinite(payload["validation_fit"]["free_run_vaf"])
+
+
+def test_python_warnings_reach_the_command_line_as_one_line(capsys: pytest.CaptureFixture[str]) -> None:
+    import warnings
+
+    from narmax.cli import _one_line_warnings
+
+    with _one_line_warnings(), warnings.catch_warnings():
+        warnings.simplefilter("always")
+        warnings.warn("3 of 4 Dask workers run slowly\nsecond line", UserWarning, stacklevel=1)
+    assert capsys.readouterr().err == "warning: 3 of 4 Dask workers run slowly\n"

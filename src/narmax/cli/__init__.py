@@ -17,6 +17,7 @@ import contextlib
 import importlib
 import signal
 import threading
+import warnings
 from collections.abc import Iterator
 from typing import Any
 
@@ -140,6 +141,22 @@ def _sigterm_interrupts() -> Iterator[None]:
         signal.signal(signal.SIGTERM, previous)
 
 
+@contextlib.contextmanager
+def _one_line_warnings() -> Iterator[None]:
+    """Print every Python warning that reaches the command line as one line ``warning: MESSAGE``."""
+    previous = warnings.showwarning
+
+    def show(message: Warning | str, category: type[Warning], *args: Any, **kwargs: Any) -> None:
+        click.echo(f"warning: {str(message).strip().splitlines()[0] if str(message).strip() else category.__name__}",
+                   err=True)
+
+    warnings.showwarning = show
+    try:
+        yield
+    finally:
+        warnings.showwarning = previous
+
+
 def _message(exc: BaseException) -> str:
     """The text of an error for the ``error:`` line; never empty."""
     if isinstance(exc, MemoryError):
@@ -167,7 +184,7 @@ def main(argv: list[str] | None = None) -> int:
         ``error: …`` on stderr); 130 when interrupted (Ctrl-C), 143 when terminated (``SIGTERM``).
     """
     try:
-        with _sigterm_interrupts():
+        with _sigterm_interrupts(), _one_line_warnings():
             cli.main(args=argv, prog_name="narmax", standalone_mode=False)
     except click.exceptions.Exit as exc:
         return int(exc.exit_code)
