@@ -40,6 +40,12 @@ def test_spec_round_trips():
         assert parse_spec(cset.spec).texts == cset.texts
 
 
+def test_ne_defaults_to_zero():
+    assert parse_spec("poly:nu=2,nz=2,degree=2").texts == parse_spec("poly:nu=2,nz=2,ne=0,degree=2").texts
+    assert parse_spec("additive:nu=2,nz=1,basis=tanh").texts == parse_spec("additive:nu=2,nz=1,ne=0,basis=tanh").texts
+    assert not any("e(" in t for t in parse_spec("poly:nu=2,nz=2,degree=2").texts)
+
+
 def test_scaled_tanh_and_several_inputs():
     cset = parse_spec("additive:nu=1,nz=1,ne=1,basis=tanh,su=0.3,sz=0.5,se=0.7", n_inputs=2)
     assert "tanh[u1(n),0.3]" in cset.texts and "tanh[u2(n-1),0.3]" in cset.texts

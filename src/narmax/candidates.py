@@ -322,11 +322,13 @@ def _read_spec(spec: str, n_inputs: int, *, check: bool = True) -> tuple[str, An
     if kind == "poly":
         allowed = common | {"degree"}
         _reject_unknown(values, allowed, spec)
-        nz, ne, degree = (_int(values, k, spec) for k in ("nz", "ne", "degree"))
+        nz, degree = (_int(values, k, spec) for k in ("nz", "degree"))
+        ne = _int(values, "ne", spec, 0)  # no noise terms unless asked for (a NARX set)
         return kind, (nu, nz, ne, degree, umin)
     allowed = common | {"basis", "su", "sz", "se"}
     _reject_unknown(values, allowed, spec)
-    nz, ne = (_int(values, k, spec) for k in ("nz", "ne"))
+    nz = _int(values, "nz", spec)
+    ne = _int(values, "ne", spec, 0)
     basis = values.get("basis")
     if basis is None:
         raise SpecError(f"candidate spec {spec!r} is missing basis=…")
