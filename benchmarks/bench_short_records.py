@@ -8,13 +8,16 @@ samples (what ``narmax fit --split N`` does with an (N + 5,000)-sample record). 
 
 * ``ceiling``: the true terms with the true coefficients (the noise ceiling);
 * ``default``: ``NarmaxRegressor`` with its defaults (bootstrap; ``select="auto"`` where the library has it:
-  free-run selection on a hold-out of the identification record);
+  free-run selection without validation data — blocked cross-validation of the identification record
+  where the library has it, else its hold-out);
 * for every method of ``--methods``, when the library has free-run selection (issue 11 item 2):
   ``significance`` — the method's own choice;
   ``free-run/split`` — ``select="free_run"`` choosing on the validation part, as ``narmax fit --split N
   --select free-run`` does (the figure is then measured on the data that chose the model), and
-  ``free-run/holdout`` — choosing on the library's hold-out of the identification record, so that the
-  5,000 validation samples stay unseen;
+  ``free-run/holdout`` — choosing on the last 25 % of the identification record (``holdout=0.25``), so that
+  the 5,000 validation samples stay unseen, and ``free-run/blocked`` — choosing by blocked
+  cross-validation of the identification record (the default without validation data, where the library
+  has it);
 
 and the gap to the ceiling.  The target of the issue: within 3 points on every record.
 
@@ -49,6 +52,15 @@ def has_select() -> bool:
     return "select" in NarmaxRegressor._param_names()
 
 
+def has_folds() -> bool:
+    """Whether free-run selection cross-validates blocks of the identification record by default."""
+    try:
+        from narmax.selection.free_run import DEFAULT_VALIDATION
+    except ImportError:
+        return False
+    return DEFAULT_VALIDATION == "blocked"
+
+
 def _fit(ident: Record, valid: Record, kw: dict[str, Any], validation: Record | None) -> dict[str, Any]:
     t0 = time.perf_counter()
     try:
@@ -81,7 +93,10 @@ def run(ns: list[int], seeds: list[int], snr_db: float, methods: list[str]) -> l
                 for m in methods:
                     configs.append((f"{m} significance", {"method": m, "select": "significance"}, None))
                     configs.append((f"{m} free-run/split", {"method": m, "select": "free_run"}, valid))
-                    configs.append((f"{m} free-run/holdout", {"method": m, "select": "free_run"}, None))
+                    configs.append((f"{m} free-run/holdout", {"method": m, "select": "free_run", "holdout": 0.25},
+                                    None))
+                    if has_folds():
+                        configs.append((f"{m} free-run/blocked", {"method": m, "select": "free_run"}, None))
             for label, kw, validation in configs:
                 row["configs"][label] = res = _fit(ident, valid, kw, validation)
                 if "error" in res:

@@ -106,7 +106,7 @@ def test_free_run_selection_on_a_holdout_and_on_validation_records():
     system = get_system("poly-a")
     rec, terms, _ = system.simulate(1200, None, 0)
     design = Design(parse_spec(system.default_candidates).terms, rec)
-    res = select_structure(design, "bootstrap", select="free_run")
+    res = select_structure(design, "bootstrap", select="free_run", holdout=0.25)
     d = res.info.details
     assert d["select"] == "free_run" and d["validation"] == "holdout" and d["holdout"] == 0.25
     assert d["path"] and all({"n_terms", "free_run_rmse", "free_run_vaf", "diverged"} <= set(p) for p in d["path"])

@@ -18,7 +18,14 @@ from .metrics import vaf
 from .model import NarmaxModel
 from .regressors import Design
 from .selection import SelectionResult, method_names, select_structure
-from .selection.free_run import DEFAULT_HOLDOUT, check_holdout, holdout_possible
+from .selection.free_run import (
+    DEFAULT_FOLDS,
+    DEFAULT_HOLDOUT,
+    DEFAULT_VALIDATION,
+    check_folds,
+    check_holdout,
+    holdout_possible,
+)
 from .terms import Term
 
 __all__ = ["NarmaxRegressor", "fit_result_dict", "OPERATING_POINTS", "OFFSET_DOMINANCE", "SELECT_RULES",
@@ -106,13 +113,19 @@ class NarmaxRegressor:
     select : {"auto", "significance", "free_run"}, default "auto"
         Which model structure detection returns (:mod:`narmax.selection.free_run`): the method's own
         significance choice, or the model on the method's path whose free run (estimated initial state)
-        fits validation data best — the ``validation`` records of :meth:`fit`, else the last ``holdout`` of
-        every identification record, the chosen structure then re-estimated on all of them.  ``"auto"``:
-        ``free_run`` when validation records are given or every held-out part has at least
-        max(200, 20 × the largest lag) samples, else ``significance``.
+        fits validation data best — the ``validation`` records of :meth:`fit`, else blocked cross-validation
+        of the identification records (``folds`` contiguous blocks, each simulated by the model fitted on
+        the rest), or with ``holdout`` their last part; the chosen structure is then re-estimated on all of
+        them.  ``"auto"``: ``free_run`` when validation records are given or every held-out block has at
+        least max(200, 20 × the largest lag) samples, else ``significance``.  Under free-run selection the
+        default estimator (``"auto"``) re-estimates the chosen model by simulation error when that
+        estimate simulates the held-out data better (``docs/selection.md``).
     holdout : float, optional
-        Fraction of every identification record held out for ``free_run`` (default 0.25 without validation
-        records; given explicitly it is used even when validation records are, which then stay independent).
+        Score the free runs on the last ``holdout`` of every identification record instead (given
+        explicitly it is used even when validation records are, which then stay independent).
+    folds : int, optional
+        Blocks of the blocked cross-validation (default 4 without validation records and ``holdout``;
+        given explicitly it is used even when validation records are, which then stay independent).
 
     Attributes
     ----------
@@ -148,6 +161,7 @@ class NarmaxRegressor:
         operating_point: str = "auto",
         select: str = "auto",
         holdout: float | None = None,
+        folds: int | None = None,
     ) -> None:
         self.candidates = candidates
         self.method = method
@@ -161,6 +175,7 @@ class NarmaxRegressor:
         self.operating_point = operating_point
         self.select = select
         self.holdout = holdout
+        self.folds = folds
 
     # ------------------------------------------------------------------ sklearn protocol
     @classmethod
@@ -251,6 +266,10 @@ class NarmaxRegressor:
                                  f"got {self.select!r}")
         if self.holdout is not None:
             check_holdout(self.holdout)
+        if self.folds is not None:
+            check_folds(self.folds)
+            if self.holdout is not None:
+                raise ParameterError("give NarmaxRegressor either holdout or folds, not both")
         val_records = None if validation is None else as_records(validation)
         for i, r in enumerate(val_records or []):
             if r.n_inputs != records[0].n_inputs:
@@ -262,8 +281,13 @@ class NarmaxRegressor:
                                 f"{cset.max_lag() + 2}")
         rule = self.select
         if rule == "auto":
-            can = val_records is not None or holdout_possible(
-                records, DEFAULT_HOLDOUT if self.holdout is None else self.holdout, cset.max_lag())
+            if self.holdout is not None:
+                part = self.holdout
+            elif self.folds is not None or DEFAULT_VALIDATION == "blocked":
+                part = 1.0 / (DEFAULT_FOLDS if self.folds is None else self.folds)
+            else:
+                part = DEFAULT_HOLDOUT
+            can = val_records is not None or holdout_possible(records, part, cset.max_lag())
             rule = "free_run" if can else "significance"
         u0, z0 = operating_point(records, self.operating_point)
         user_records = records
@@ -273,7 +297,7 @@ class NarmaxRegressor:
                 val_records = [Record(r.u - u0, r.z - z0, r.fs, r.input_columns, r.output_column) for r in val_records]
         select_kw: dict[str, Any] = {}
         if rule == "free_run":
-            select_kw = {"select": "free_run", "validation": val_records, "holdout": self.holdout}
+            select_kw = {"select": "free_run", "validation": val_records, "holdout": self.holdout, "folds": self.folds}
         for r in records:
             for j in range(r.n_inputs):
                 col = r.u[:, j]

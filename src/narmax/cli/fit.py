@@ -68,12 +68,16 @@ Candidate specs (--candidates; docs/interface.md section 2):
 @click.option("--select", "select", type=click.Choice(["auto", "significance", "free-run"]), default="auto",
               show_default=True,
               help="Which model on the method's path is returned: its significance choice, or the one whose free run "
-                   "fits validation data best (--validation, the --split part, else a hold-out of DATA). auto: "
-                   "free-run when there is validation data or DATA is long enough to hold out 25 %, else "
-                   "significance.")
+                   "fits validation data best (--validation, the --split part, else blocked cross-validation of "
+                   "DATA). auto: free-run when there is validation data or DATA is long enough for 4 blocks of at "
+                   "least 200 samples, else significance.")
 @click.option("--holdout", type=float, default=None, metavar="FRACTION",
-              help="With --select free-run/auto: score the path on the last FRACTION of DATA (default 0.25 without "
-                   "--validation/--split; given, it is used instead of them, which then stay independent).")
+              help="With --select free-run/auto: score the path on the last FRACTION of DATA instead (given, it is "
+                   "used instead of --validation/--split, which then stay independent).")
+@click.option("--folds", type=int, default=None, metavar="K",
+              help="With --select free-run/auto: blocked cross-validation on K contiguous blocks of DATA, each "
+                   "simulated by the model fitted on the rest (default 4 without --validation/--split; given, it "
+                   "is used instead of them, which then stay independent).")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the result JSON here.")
 @click.option("--model-out", type=click.Path(dir_okay=False), help="Write the model JSON (load with NarmaxModel.load).")
 @click.option("--report", "report_path", type=click.Path(dir_okay=False),
@@ -81,7 +85,7 @@ Candidate specs (--candidates; docs/interface.md section 2):
 @limit_options("max_candidates", "max_memory")
 def fit(paths: tuple[str, ...], data: DataOptions, spec: str, method: str, alpha: float, n_bootstrap: int,
         seed: int, max_iter: int, estimator: str, operating_point: str, select: str, holdout: float | None,
-        json_path: str | None, model_out: str | None, report_path: str | None) -> None:
+        folds: int | None, json_path: str | None, model_out: str | None, report_path: str | None) -> None:
     """Structure detection (or, with --method none, estimation of the whole candidate set) on DATA.
 
     DATA is one or several CSV, MAT or Parquet files with the same columns, one record each (separate
@@ -103,6 +107,12 @@ def fit(paths: tuple[str, ...], data: DataOptions, spec: str, method: str, alpha
         from ..selection.free_run import check_holdout
 
         check_holdout(holdout)
+    if folds is not None:
+        from ..selection.free_run import check_folds
+
+        check_folds(folds)
+        if holdout is not None:
+            raise click.ClickException("give either --holdout or --folds, not both")
     outputs.check()
     loaded = data.load(paths)
     records, val = loaded.identification, loaded.validation
@@ -110,10 +120,10 @@ def fit(paths: tuple[str, ...], data: DataOptions, spec: str, method: str, alpha
     data.check_lengths(loaded, cset.max_lag(), "the candidates")
     est = NarmaxRegressor(candidates=cset, method=method, alpha=alpha, n_bootstrap=n_bootstrap, seed=seed,
                           max_iter=max_iter, method_options={"estimator": estimator}, operating_point=operating_point,
-                          select=select.replace("-", "_"), holdout=holdout)
+                          select=select.replace("-", "_"), holdout=holdout, folds=folds)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        est.fit(records, validation=val if holdout is None else None)
+        est.fit(records, validation=val if holdout is None and folds is None else None)
     messages = [str(w.message) for w in caught]
     result = fit_result_dict(est, records, val, elapsed_s=time.perf_counter() - t0)
     result["data"] = data.provenance(loaded)
@@ -122,14 +132,19 @@ def fit(paths: tuple[str, ...], data: DataOptions, spec: str, method: str, alpha
         messages.append(stability.message())
     if est.selection_.info.details.get("validation") == "validation":
         messages.append("the model was chosen by its free run on the validation data, so the validation figures are "
-                        "not independent of the selection (give --holdout to keep them so)")
+                        "not independent of the selection (give --folds or --holdout to keep them so)")
     echo_warnings(messages)
     result["warnings"] = messages
     details = est.selection_.info.details
     if details.get("select") == "free_run":
         path = details.get("path") or []
-        where = ("the validation data" if details.get("validation") == "validation"
-                 else f"the last {details.get('holdout'):g} of the identification data")
+        source = details.get("validation")
+        if source == "validation":
+            where = "the validation data"
+        elif source == "blocked":
+            where = f"{details.get('folds')} cross-validation blocks of the identification data"
+        else:
+            where = f"the last {details.get('holdout'):g} of the identification data"
         click.echo(f"selection by free run on {where}: {len(path)} models on the path, "
                    f"{est.model_.n_terms} terms chosen (significance: {len(details.get('significance_terms', []))})")
     result["provenance"] = fit_provenance(list(paths), list(data.validation), data_options_dict(data),

@@ -37,7 +37,7 @@ from ..estimation.simulation import simulation_refit
 from ..parallel import single_threaded_blas
 from ..regressors import Design
 from ..terms import Term
-from .free_run import PARSIMONY, check_holdout, check_select, free_run_selection
+from .free_run import PARSIMONY, check_folds, check_holdout, check_select, free_run_selection
 from .registry import _METHODS, get_method, method_names, register_method  # noqa: F401  (_METHODS: re-exported)
 from .results import SelectionResult, t_intervals
 
@@ -100,6 +100,7 @@ def select_structure(
     validation: Sequence[Record] | None = None,
     holdout: float | None = None,
     parsimony: float = PARSIMONY,
+    folds: int | None = None,
     **options: Any,
 ) -> SelectionResult:
     """Run structure detection ``method`` on ``design``.
@@ -134,6 +135,9 @@ def select_structure(
         0.25 when ``validation`` is not given; given with ``validation``, the hold-out is used instead).
     parsimony : float, default 0.02
         ``select="free_run"``: the smallest model within this relative free-run RMSE of the best is kept.
+    folds : int, optional
+        ``select="free_run"``: blocked cross-validation on this many contiguous blocks of every
+        identification record (the default, 4 blocks, when neither ``validation`` nor ``holdout`` is given).
     **options
         Method-specific options (see ``docs/selection.md``); unknown names raise
         :class:`~narmax.errors.ParameterError`.
@@ -146,10 +150,12 @@ def select_structure(
     func = get_method(method)
     forced_idx = resolve_forced(design, forced)
     check_select(select)
-    if select == "significance" and (validation is not None or holdout is not None):
-        raise ParameterError("validation and holdout are options of select='free_run'")
+    if select == "significance" and (validation is not None or holdout is not None or folds is not None):
+        raise ParameterError("validation, holdout and folds are options of select='free_run'")
     if holdout is not None:
         check_holdout(holdout)
+    if folds is not None:
+        check_folds(folds)
     cache = FitCache() if cache is None else cache
     t0 = time.perf_counter()
     simulation = options.get("estimator") == "simulation"
@@ -157,14 +163,21 @@ def select_structure(
         if select == "free_run":
             run = functools.partial(func, alpha=alpha, n_bootstrap=n_bootstrap, seed=seed, forced=forced_idx)
             result = free_run_selection(design, method, run, options, alpha=alpha, validation=validation,
-                                        holdout=holdout, parsimony=parsimony, cache=cache)
+                                        holdout=holdout, parsimony=parsimony, folds=folds, cache=cache)
         else:
             result = func(
                 design, alpha=alpha, n_bootstrap=n_bootstrap, seed=seed, forced=forced_idx, cache=cache, **options
             )
             result.info.details.setdefault("select", "significance")
+        check = result.info.details.get("simulation_check")
         if simulation and result.fit.estimator != "simulation":
             result = _simulation_estimate(design, result, alpha)
+        elif check is not None and check["kept"] and result.fit.estimator != "simulation":
+            try:  # estimator="auto": the simulation-error estimate simulated the held-out data better
+                result = _simulation_estimate(design, result, alpha)
+            except (NarmaxError, np.linalg.LinAlgError) as exc:
+                check["kept"] = False
+                check["failed"] = str(exc)
     result.info.elapsed_s = time.perf_counter() - t0
     if result.term_names is None:
         result.term_names = [str(design.terms[int(i)]) for i in result.selected]

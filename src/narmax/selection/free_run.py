@@ -50,12 +50,16 @@ from .ttest import t_test_significance
 __all__ = [
     "SELECT",
     "DEFAULT_HOLDOUT",
+    "DEFAULT_FOLDS",
+    "DEFAULT_VALIDATION",
     "PARSIMONY",
     "MIN_HOLDOUT_SAMPLES",
     "PathScore",
     "check_select",
     "check_holdout",
     "holdout_split",
+    "check_folds",
+    "blocked_folds",
     "holdout_possible",
     "score_free_run",
     "choose_on_path",
@@ -70,6 +74,13 @@ DEFAULT_HOLDOUT = 0.25
 
 PARSIMONY = 0.02
 """Relative free-run RMSE tolerance of the parsimony rule (the smallest model within 2 % of the best)."""
+
+DEFAULT_FOLDS = 4
+"""Blocks of the blocked cross-validation when no validation data and no hold-out fraction is given."""
+
+DEFAULT_VALIDATION = "blocked"
+"""What free-run selection scores on without validation data: ``"blocked"`` cross-validation
+(:data:`DEFAULT_FOLDS` blocks) or the ``"holdout"`` (:data:`DEFAULT_HOLDOUT`)."""
 
 MIN_HOLDOUT_SAMPLES = 200
 """``select="auto"`` of the estimator uses the free run only when every held-out part has at least
@@ -126,6 +137,48 @@ def holdout_split(records: Sequence[Record], holdout: float, max_lag: int) -> tu
     return first, last
 
 
+def check_folds(folds: int) -> int:
+    """Validate a number of cross-validation blocks: an int >= 2."""
+    if isinstance(folds, bool) or not isinstance(folds, int | np.integer) or int(folds) < 2:
+        raise ParameterError(f"folds must be an int >= 2; got {folds!r}")
+    return int(folds)
+
+
+def blocked_folds(records: Sequence[Record], folds: int, max_lag: int) -> list[tuple[list[Record], list[Record]]]:
+    """Blocked cross-validation: fold k holds out the k-th of ``folds`` contiguous blocks of every record.
+
+    The training part of fold k is every record without its k-th block: the samples before and after the
+    block become separate records (no sample of one is a lag of the other), pieces not longer than
+    ``max_lag`` + 1 samples are dropped.  The held-out part is the blocks themselves.
+
+    Returns
+    -------
+    list of (train records, held-out records), one per fold
+
+    Raises
+    ------
+    DataError
+        If a block does not leave at least 2 samples after the ``max_lag`` warm-up.
+    """
+    k = check_folds(folds)
+    out: list[tuple[list[Record], list[Record]]] = [([], []) for _ in range(k)]
+    for i, r in enumerate(records):
+        edges = [int(round(r.n_samples * j / k)) for j in range(k + 1)]
+        which = "the data" if len(records) == 1 else f"record {i + 1} of {len(records)}"
+        for j in range(k):
+            a, b = edges[j], edges[j + 1]
+            if b - a < max_lag + 2:
+                raise DataError(f"{k} cross-validation blocks of {which} ({r.n_samples} samples) are "
+                                f"{b - a} sample(s) long; the candidate set reaches back {max_lag}, so each needs "
+                                f"at least {max_lag + 2}")
+            train, held = out[j]
+            held.append(r.slice(a, b))
+            for lo, hi in ((0, a), (b, r.n_samples)):
+                if hi - lo > max_lag + 1:
+                    train.append(r.slice(lo, hi))
+    return out
+
+
 @dataclass
 class PathScore:
     """One model on the path and its free-run fit on the validation data.
@@ -175,6 +228,24 @@ class PathScore:
                 "diverged": bool(self.diverged)}
 
 
+def _free_run_errors(terms, theta: np.ndarray, records: Sequence[Record], start: int,
+                     band: tuple[float, float]) -> tuple[np.ndarray, np.ndarray] | None:
+    """Measured and simulated outputs from ``start`` on (records stacked), None when a free run diverges."""
+    z_all, y_all = [], []
+    for r in records:
+        try:
+            x0, _ = estimate_initial_state(terms, theta, r, start)
+            with np.errstate(all="ignore"):
+                y = free_run_record(terms, theta, r, start, x0)[start:]
+        except (NarmaxError, FloatingPointError, OverflowError, np.linalg.LinAlgError):
+            return None
+        if leaves_band(y, band) is not None:
+            return None
+        z_all.append(r.z[start:])
+        y_all.append(y)
+    return np.concatenate(z_all), np.concatenate(y_all)
+
+
 def score_free_run(terms, theta: np.ndarray, records: Sequence[Record], start: int) -> tuple[float, float, bool]:
     """Free-run RMSE and VAF of a model on ``records`` (initial state estimated), and whether it diverged.
 
@@ -195,21 +266,10 @@ def score_free_run(terms, theta: np.ndarray, records: Sequence[Record], start: i
         Over all records' samples from ``start`` (inf / -inf when diverged).
     diverged : bool
     """
-    band = free_run_band([r.z for r in records])
-    z_all, y_all = [], []
-    for r in records:
-        try:
-            x0, _ = estimate_initial_state(terms, theta, r, start)
-            with np.errstate(all="ignore"):
-                y = free_run_record(terms, theta, r, start, x0)[start:]
-        except (NarmaxError, FloatingPointError, OverflowError, np.linalg.LinAlgError):
-            return math.inf, -math.inf, True
-        if leaves_band(y, band) is not None:
-            return math.inf, -math.inf, True
-        z_all.append(r.z[start:])
-        y_all.append(y)
-    z = np.concatenate(z_all)
-    y = np.concatenate(y_all)
+    out = _free_run_errors(terms, theta, records, start, free_run_band([r.z for r in records]))
+    if out is None:
+        return math.inf, -math.inf, True
+    z, y = out
     e = z - y
     return float(np.sqrt(np.mean(e * e))), float(vaf(z, y)), False
 
@@ -285,6 +345,7 @@ def free_run_selection(
     validation: Sequence[Record] | None,
     holdout: float | None,
     parsimony: float = PARSIMONY,
+    folds: int | None = None,
     cache: Any = None,
 ) -> SelectionResult:
     """Run ``method`` recording its path, score the path by free run, re-estimate the chosen model.
@@ -302,12 +363,17 @@ def free_run_selection(
     alpha : float
         Level of the reported intervals.
     validation : sequence of Record, optional
-        Validation records; None holds out ``holdout`` of every identification record.
+        Validation records; None: the identification records are cross-validated (:data:`DEFAULT_FOLDS`
+        blocks) or, with ``holdout``, their last part held out.
     holdout : float, optional
-        Hold-out fraction (default :data:`DEFAULT_HOLDOUT`); given together with ``validation`` it wins
-        (the validation records then stay independent of the selection).
+        Hold-out fraction; given, the last ``holdout`` of every identification record is held out (also when
+        ``validation`` is given: the validation records then stay independent of the selection).
     parsimony : float, default PARSIMONY
         Relative RMSE tolerance of the parsimony rule.
+    folds : int, optional
+        Blocked cross-validation on this many contiguous blocks of every identification record (the
+        default, with :data:`DEFAULT_FOLDS`, when neither ``validation`` nor ``holdout`` is given; given with
+        ``validation``, it is used instead of it).
     cache : FitCache, optional
         Cold fits shared with the method (used when the method runs on ``design`` itself).
 
@@ -315,21 +381,33 @@ def free_run_selection(
     -------
     SelectionResult
         The chosen model re-estimated on all of ``design``; ``info.details`` carries ``select``,
-        ``validation``, ``holdout``, ``parsimony``, ``path`` (n_terms and free-run fit per visited model),
-        ``chosen``, ``significance_terms``.
+        ``validation``, ``holdout``, ``folds``, ``parsimony``, ``path`` (n_terms and free-run fit per visited
+        model), ``chosen``, ``significance_terms`` and, under ``estimator="auto"``, ``simulation_check``.
     """
     if not (isinstance(parsimony, int | float) and math.isfinite(parsimony) and parsimony >= 0):
         raise ParameterError(f"parsimony must be a number >= 0; got {parsimony!r}")
-    if holdout is not None or validation is None:
+    if holdout is not None and folds is not None:
+        raise ParameterError("give either holdout or folds, not both")
+    h, k = None, None
+    if holdout is not None or (validation is None and folds is None and DEFAULT_VALIDATION == "holdout"):
         h = check_holdout(DEFAULT_HOLDOUT if holdout is None else holdout)
         first, held = holdout_split(design.records, h, design.max_lag)
         sel_design = Design(design.terms, first, max_lag=design.max_lag)
-        val = held
+        fold_list = [(sel_design, held)]
+        band = free_run_band([r.z for r in held])
         source = "holdout"
+    elif folds is not None or validation is None:
+        k = check_folds(DEFAULT_FOLDS if folds is None else folds)
+        sel_design = design
+        fold_list = [(Design(design.terms, tr, max_lag=design.max_lag), he)
+                     for tr, he in blocked_folds(design.records, k, design.max_lag)]
+        band = free_run_band([r.z for r in design.records])
+        source = "blocked"
     else:
-        h = None
         val = _check_validation(list(validation), design)
         sel_design = design
+        fold_list = [(design, val)]
+        band = free_run_band([r.z for r in val])
         source = "validation"
     estimator = options.get("estimator", "auto")
     one_step = "auto" if estimator == "simulation" else estimator
@@ -338,8 +416,9 @@ def free_run_selection(
         run_opts["estimator"] = one_step
     res = run(sel_design, cache=cache if sel_design is design else None, **run_opts)
     els_kw = {"max_iter": int(options.get("max_iter", 50)), "tol": float(options.get("tol", 1e-6))}
-    fitter = SubsetFitter(sel_design, options.get("residuals", "regression"), estimator=one_step,
-                          cache=cache if sel_design is design else None)
+    residuals = options.get("residuals", "regression")
+    fitters = [SubsetFitter(d, residuals, estimator=one_step, cache=cache if d is design else None)
+               for d, _ in fold_list]
     sig_cols = sorted(int(c) for c in res.selected)
     path: list[list[int]] = []
     seen: set[tuple[int, ...]] = set()
@@ -350,31 +429,15 @@ def free_run_selection(
             path.append(list(key))
     start = design.max_lag
     scored: dict[tuple[int, ...], PathScore] = {}
-    estimates: list[tuple[set[int], list[int], np.ndarray]] = []  # bounded simulation estimates, for warm starts
-    # smallest first: a model's warm start is the largest bounded estimate of a sub-model (nested paths)
+    # per fold: bounded simulation estimates, for warm starts (smallest first: nested paths)
+    estimates: list[list[tuple[set[int], list[int], np.ndarray]]] = [[] for _ in fold_list]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         for cols in sorted(path, key=len):
-            try:
-                fit = fitter.els(cols, warn=False, **els_kw)
-            except (NarmaxError, np.linalg.LinAlgError):
-                continue
-            terms = [design.terms[c] for c in fit.cols]
-            theta, how = fit.theta, fit.estimator
-            fcols = [int(c) for c in fit.cols]
-            if estimator == "simulation":
-                subs = [e for e in estimates if e[0] <= set(fcols)]
-                previous = max(subs, key=lambda e: len(e[0]))[1:] if subs else None
-                try:
-                    theta = _simulation_estimate(sel_design, fitter.result(fit), previous)
-                    how = "simulation"
-                except (NarmaxError, np.linalg.LinAlgError):
-                    pass  # scored with the one-step estimate (whose free run then usually diverges)
-            rmse, v, bad = score_free_run(terms, theta, val, start)
-            if how == "simulation" and not bad:
-                estimates.append((set(fcols), fcols, np.asarray(theta)))
-            n_proc = int(np.sum(~design.noise_mask[np.asarray(fcols, dtype=int)]))
-            scored[tuple(cols)] = PathScore(fcols, rmse, v, bad, np.asarray(theta), how, n_proc)
+            s = _score_on_folds(design, fold_list, fitters, cols, start, band, els_kw,
+                                estimates if estimator == "simulation" else None)
+            if s is not None:
+                scored[tuple(cols)] = s
     scores = [scored[tuple(c)] for c in path if tuple(c) in scored]
     chosen = choose_on_path(scores, parsimony)
     warn_list = list(res.info.warnings)
@@ -385,13 +448,14 @@ def free_run_selection(
         warn_list.append(msg)
         cols = sig_cols
     else:
-        cols = scores[chosen].cols
+        cols = sorted(scores[chosen].cols)
     details = dict(res.info.details)
     details.update({
         "select": "free_run",
         "validation": source,
         "holdout": h,
-        "validation_samples": int(sum(r.n_samples for r in val)),
+        "folds": k,
+        "validation_samples": int(sum(r.n_samples for _, held in fold_list for r in held)),
         "scored_from_sample": int(start),
         "parsimony": float(parsimony),
         "path_estimator": scores[0].estimator if scores else None,
@@ -399,14 +463,84 @@ def free_run_selection(
         "chosen": chosen,
         "significance_terms": [design.term_names[c] for c in sig_cols],
     })
+    if estimator == "auto" and chosen is not None:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            sim = _score_on_folds(design, fold_list, fitters, cols, start, band, els_kw,
+                                  [[] for _ in fold_list], require_simulation=True)
+        one = scores[chosen]
+        # kept only when clearly better: by more than the parsimony tolerance (the one-step estimate keeps its
+        # method's intervals and statistics)
+        keep = sim is not None and not sim.diverged and sim.rmse < one.rmse * (1.0 - parsimony)
+        details["simulation_check"] = {
+            "one_step_rmse": float(one.rmse),
+            "simulation_rmse": None if sim is None or sim.diverged else float(sim.rmse),
+            "kept": bool(keep),
+        }
     res.info.details = details
     res.info.warnings = warn_list
     if sel_design is design and cols == sig_cols:
         res.path = [s.cols for s in scores]
         return res
-    full = SubsetFitter(design, options.get("residuals", "regression"), estimator=one_step, cache=cache)
+    full = SubsetFitter(design, residuals, estimator=one_step, cache=cache)
     fit = full.els(cols, **els_kw)
     sig = t_test_significance(fit, alpha, alpha, full, "els")
     out = finish_result(method, full, fit, sig, res.history, res.info)
     out.path = [s.cols for s in scores]
     return out
+
+
+def _score_on_folds(
+    design: Design,
+    fold_list: Sequence[tuple[Design, Sequence[Record]]],
+    fitters: Sequence[SubsetFitter],
+    cols: list[int],
+    start: int,
+    band: tuple[float, float],
+    els_kw: dict[str, Any],
+    estimates: list[list[tuple[set[int], list[int], np.ndarray]]] | None,
+    require_simulation: bool = False,
+) -> PathScore | None:
+    """Free-run score of the model ``cols`` pooled over the folds: fitted on each fold's design, simulated on
+    its held-out records (squared errors summed over all folds).  ``estimates`` (per fold) switches on the
+    simulation-error re-estimate with warm starts; ``require_simulation``: None when one fails.  None when
+    a one-step fit fails."""
+    z_all, y_all = [], []
+    how, theta0, fcols0 = "", None, None
+    diverged = False
+    for f, ((fd, held), fitter) in enumerate(zip(fold_list, fitters, strict=True)):
+        try:
+            fit = fitter.els(cols, warn=False, **els_kw)
+        except (NarmaxError, np.linalg.LinAlgError):
+            return None
+        terms = [design.terms[c] for c in fit.cols]
+        theta, est = fit.theta, fit.estimator
+        fcols = [int(c) for c in fit.cols]
+        if estimates is not None:
+            subs = [e for e in estimates[f] if e[0] <= set(fcols)]
+            previous = max(subs, key=lambda e: len(e[0]))[1:] if subs else None
+            try:
+                theta = _simulation_estimate(fd, fitter.result(fit), previous)
+                est = "simulation"
+            except (NarmaxError, np.linalg.LinAlgError):
+                if require_simulation:
+                    return None
+                # scored with the one-step estimate (whose free run then usually diverges)
+        if f == 0:
+            theta0, fcols0, how = np.asarray(theta), fcols, est
+        elif est != how:
+            how = "mixed"
+        out = _free_run_errors(terms, theta, held, start, band)
+        if out is None:
+            diverged = True
+            break
+        if est == "simulation" and estimates is not None:
+            estimates[f].append((set(fcols), fcols, np.asarray(theta)))
+        z_all.append(out[0])
+        y_all.append(out[1])
+    n_proc = int(np.sum(~design.noise_mask[np.asarray(fcols0, dtype=int)]))
+    if diverged:
+        return PathScore(fcols0, math.inf, -math.inf, True, theta0, how, n_proc)
+    z, y = np.concatenate(z_all), np.concatenate(y_all)
+    e = z - y
+    return PathScore(fcols0, float(np.sqrt(np.mean(e * e))), float(vaf(z, y)), False, theta0, how, n_proc)
