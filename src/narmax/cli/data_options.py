@@ -23,7 +23,8 @@ if TYPE_CHECKING:
 
 __all__ = ["DataOptions", "LoadedData", "data_options"]
 
-_NAMES = ("inputs", "output", "columns", "validation", "split", "decimate", "remove_mean")
+_NAMES = ("inputs", "output", "columns", "validation", "validation_inputs", "validation_output", "split", "decimate",
+          "remove_mean")
 
 
 class LoadedData(NamedTuple):
@@ -54,6 +55,10 @@ class DataOptions:
         ``--columns``: names of all columns of files without a header line.
     validation : tuple of str, default ()
         ``--validation``: the validation data file(s) (several only where the command allows them).
+    validation_inputs : str, optional
+        ``--validation-input``: the input column(s) of the validation files (default ``inputs``).
+    validation_output : str, optional
+        ``--validation-output``: the output column of the validation files (default ``output``).
     split : int, optional
         ``--split``: identify on the first ``split`` samples of every data file, validate on the rest of each.
     decimate : int, default 1
@@ -68,6 +73,8 @@ class DataOptions:
     output: str | None
     columns: str | None = None
     validation: tuple[str, ...] = ()
+    validation_inputs: str | None = None
+    validation_output: str | None = None
     split: int | None = None
     decimate: int = 1
     remove_mean: bool = False
@@ -92,6 +99,14 @@ class DataOptions:
         if self.validation_required and not self.validation and self.split is None:
             raise click.ClickException("give --validation VAL or --split N (cross-validation data is required)")
         parse_columns(self.inputs, "--input")
+        if (self.validation_inputs is not None or self.validation_output is not None) and not self.validation:
+            raise click.ClickException("--validation-input and --validation-output name columns of the --validation "
+                                       "file(s); give --validation VAL")
+        if self.validation_inputs is not None:
+            n_in = len(parse_columns(self.validation_inputs, "--validation-input"))
+            if self.inputs is not None and n_in != len(parse_columns(self.inputs, "--input")):
+                raise click.ClickException(f"--validation-input names {n_in} column(s); --input names "
+                                           f"{len(parse_columns(self.inputs, '--input'))}")
         if self.columns is not None:
             parse_columns(self.columns, "--columns")
         for group, what in ((tuple(paths), "DATA"), (self.validation, "--validation")):
@@ -193,8 +208,15 @@ class DataOptions:
         inputs = parse_columns(self.inputs, "--input")
         names = parse_columns(self.columns, "--columns") if self.columns is not None else None
         kw: dict[str, Any] = {"decimate": self.decimate, "remove_mean": self.remove_mean, "columns": names, "fs": fs}
-        records = load_records(list(files + self.validation), inputs, self.output, **kw)
-        ident, valid = records[: len(files)], records[len(files):]
+        if self.validation_inputs is None and self.validation_output is None:
+            records = load_records(list(files + self.validation), inputs, self.output, **kw)
+            ident, valid = records[: len(files)], records[len(files):]
+        else:  # the validation files' own columns (e.g. other columns of the same file)
+            v_inputs = inputs if self.validation_inputs is None else parse_columns(self.validation_inputs,
+                                                                                   "--validation-input")
+            v_output = self.output if self.validation_output is None else self.validation_output
+            ident = load_records(list(files), inputs, self.output, **kw)
+            valid = load_records(list(self.validation), v_inputs, v_output, **kw)
         if self.split is not None:
             ident, valid = [], []
             for path, record in zip(files, records, strict=True):
@@ -286,6 +308,11 @@ def data_options(
         click.option("--validation", type=click.Path(dir_okay=False), metavar="VAL", multiple=several,
                      help=f"Validation data file (same columns{needed})"
                           + ("; repeat it for several validation records." if several else ".")),
+        click.option("--validation-input", "validation_inputs", metavar="COL[,COL...]",
+                     help="Input column(s) of the --validation file(s), if they differ from --input (e.g. other "
+                          "columns of the DATA file)."),
+        click.option("--validation-output", "validation_output", metavar="COL",
+                     help="Output column of the --validation file(s), if it differs from --output."),
         click.option("--split", type=click.IntRange(min=1), metavar="N",
                      help="Instead of --validation: identify on the first N samples (after decimation), validate "
                           "on the rest" + (" (of every DATA file)." if several else ".")),
@@ -294,8 +321,8 @@ def data_options(
         click.option("--remove-mean/--keep-mean", default=False, show_default=True,
                      help="Remove column means first."),
     ]
-    if not validation:  # drop --validation and --split
-        options = options[:3] + options[5:]
+    if not validation:  # drop --validation, its columns and --split
+        options = options[:3] + options[7:]
 
     def decorate(callback: Callable[..., Any]) -> Callable[..., Any]:
         @functools.wraps(callback)

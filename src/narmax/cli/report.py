@@ -30,7 +30,8 @@ def data_options_dict(data: DataOptions) -> dict[str, Any]:
     dict
     """
     return {"inputs": data.inputs, "output": data.output, "columns": data.columns, "split": data.split,
-            "decimate": data.decimate, "remove_mean": data.remove_mean}
+            "decimate": data.decimate, "remove_mean": data.remove_mean,
+            "validation_inputs": data.validation_inputs, "validation_output": data.validation_output}
 
 
 def fit_report_html(result: dict[str, Any], model: Any, identification: list[Any], validation: list[Any] | None,
@@ -115,7 +116,9 @@ def _reload(fit: dict[str, Any]) -> tuple[Any, list[Any], list[dict[str, Any]], 
             else:
                 plain = dataclasses.replace(data, split=None)
                 ident = DataSet("identification", [plain.load(p).identification[0] for p in paths], list(paths))
-        plain = dataclasses.replace(data, split=None)
+        plain = dataclasses.replace(data, split=None,
+                                    inputs=options.get("validation_inputs") or data.inputs,
+                                    output=options.get("validation_output") or data.output)
         for p in located["validation"]:
             val.append(DataSet("validation", [plain.load(p).identification[0]], [p]))
     except (NarmaxError, click.ClickException, OSError) as exc:
