@@ -30,8 +30,9 @@ narmax runs ``NarmaxRegressor()`` as it comes (``default``: the additive tanh ca
 record's candidate set and otherwise default options (``defaults``: method bootstrap, estimator auto,
 operating point auto, and, where the library has it, ``select="auto"``), every method of ``--methods`` with the
 one-step estimator and with ``estimator="simulation"``, and, when the library has it (issue 11 item 2),
-``select="free_run"`` for every method (the hold-out is taken from the identification record: the
-test record is never seen by any fit or choice).
+``select="free_run"`` for every method (scored by blocked cross-validation of the identification record —
+the default where the library has it — and, as ``…, hold-out``, on its last 25 %: the test record is never
+seen by any fit or choice).
 
 Usage::
 
@@ -149,6 +150,9 @@ def narmax_runs(b: Bench, spec: str, methods: list[str], select: bool,
     """Every narmax configuration on one candidate set (free-run selection with the simulation estimator
     only for the methods of ``sim_select``, all when None: it re-estimates every path model)."""
     configs: list[tuple[str, dict[str, Any]]] = [("defaults", {})]  # every option at its default but the spec
+    folds = select and "folds" in NarmaxRegressor._param_names()
+    if folds:  # the default before blocked cross-validation: the last 25 % held out
+        configs.append(("defaults, hold-out", {"holdout": 0.25}))
     sig = {"select": "significance"} if select else {}
     for method in methods:
         configs.append((method, {"method": method, **sig}))
@@ -156,6 +160,9 @@ def narmax_runs(b: Bench, spec: str, methods: list[str], select: bool,
                                                    **sig}))
         if select:
             configs.append((f"{method}, select free-run", {"method": method, "select": "free_run"}))
+            if folds:
+                configs.append((f"{method}, select free-run, hold-out",
+                                {"method": method, "select": "free_run", "holdout": 0.25}))
             if sim_select is None or method in sim_select:
                     configs.append((f"{method}, select free-run, simulation",
                                 {"method": method, "select": "free_run",

@@ -420,10 +420,13 @@ def free_run_selection(
     fitters = [SubsetFitter(d, residuals, estimator=one_step, cache=cache if d is design else None)
                for d, _ in fold_list]
     sig_cols = sorted(int(c) for c in res.selected)
+    # the free run cannot judge noise terms (they vanish in it): every path model carries the noise terms of
+    # the method's significance choice, and the free run chooses among the process structures
+    sig_noise = [c for c in sig_cols if design.noise_mask[c]]
     path: list[list[int]] = []
     seen: set[tuple[int, ...]] = set()
     for cols in [*res.path, sig_cols]:
-        key = tuple(sorted(int(c) for c in cols))
+        key = tuple(sorted({int(c) for c in cols if not design.noise_mask[int(c)]} | set(sig_noise)))
         if key and key not in seen:
             seen.add(key)
             path.append(list(key))
