@@ -116,3 +116,19 @@ def test_cli_validation_columns_and_folds(tmp_path, capsys):
         code, _, err = run([*base, *extra], capsys)
         assert code != 0 and message in err, (extra, err)
         assert err.strip().count("\n") == 0
+
+
+def test_free_run_path_models_carry_the_significance_choice_noise_terms():
+    """The free run cannot judge noise terms: FROLS and stepwise on a NARMAX record used to return the process
+    terms alone (least squares) from the hold-out; every path model now carries the method's noise terms."""
+    system = get_system("narmax-c")
+    rec, terms, _ = system.simulate(2000, None, 0)
+    design = Design(parse_spec(system.default_candidates).terms, rec)
+    for method in ("frols", "stepwise"):
+        sig = select_structure(design, method)
+        noise = {design.term_names[i] for i in sig.selected if design.noise_mask[i]}
+        assert noise
+        res = select_structure(design, method, select="free_run", holdout=0.25)
+        kept = {design.term_names[i] for i in res.selected if design.noise_mask[i]}
+        assert kept == noise, method
+        assert res.fit.estimator != "ls"
