@@ -118,9 +118,10 @@ def test_cli_validation_columns_and_folds(tmp_path, capsys):
         assert err.strip().count("\n") == 0
 
 
-def test_free_run_path_models_carry_the_significance_choice_noise_terms():
+def test_free_run_choice_takes_the_significance_choice_noise_terms():
     """The free run cannot judge noise terms: FROLS and stepwise on a NARMAX record used to return the process
-    terms alone (least squares) from the hold-out; every path model now carries the method's noise terms."""
+    terms alone (least squares) from the hold-out; the chosen process structure now takes the significance
+    choice's noise terms when that simulates within the parsimony tolerance."""
     system = get_system("narmax-c")
     rec, terms, _ = system.simulate(2000, None, 0)
     design = Design(parse_spec(system.default_candidates).terms, rec)
@@ -131,4 +132,4 @@ def test_free_run_path_models_carry_the_significance_choice_noise_terms():
         res = select_structure(design, method, select="free_run", holdout=0.25)
         kept = {design.term_names[i] for i in res.selected if design.noise_mask[i]}
         assert kept == noise, method
-        assert res.fit.estimator != "ls"
+        assert res.fit.estimator != "ls" and res.info.details["noise_terms"] is not None

@@ -420,13 +420,11 @@ def free_run_selection(
     fitters = [SubsetFitter(d, residuals, estimator=one_step, cache=cache if d is design else None)
                for d, _ in fold_list]
     sig_cols = sorted(int(c) for c in res.selected)
-    # the free run cannot judge noise terms (they vanish in it): every path model carries the noise terms of
-    # the method's significance choice, and the free run chooses among the process structures
-    sig_noise = [c for c in sig_cols if design.noise_mask[c]]
+    sig_noise = {c for c in sig_cols if design.noise_mask[c]}
     path: list[list[int]] = []
     seen: set[tuple[int, ...]] = set()
     for cols in [*res.path, sig_cols]:
-        key = tuple(sorted({int(c) for c in cols if not design.noise_mask[int(c)]} | set(sig_noise)))
+        key = tuple(sorted(int(c) for c in cols))
         if key and key not in seen:
             seen.add(key)
             path.append(list(key))
@@ -452,6 +450,25 @@ def free_run_selection(
         cols = sig_cols
     else:
         cols = sorted(scores[chosen].cols)
+    noise_swap = None
+    if chosen is not None and sig_noise:
+        # the free run cannot judge noise terms (they vanish in it), so a path model without the method's noise
+        # terms can win by a free-run difference that is noise: the chosen process structure takes the
+        # significance choice's noise terms instead when that model simulates within the parsimony tolerance
+        variant = sorted({c for c in cols if not design.noise_mask[c]} | sig_noise)
+        if variant != cols:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                alt = scored.get(tuple(variant)) or _score_on_folds(
+                    design, fold_list, fitters, variant, start, band, els_kw,
+                    [[] for _ in fold_list] if estimator == "simulation" else None)
+            ok = alt is not None and not alt.diverged and alt.rmse <= scores[chosen].rmse * (1.0 + parsimony)
+            noise_swap = {"terms": [design.term_names[c] for c in variant],
+                          "free_run_rmse": None if alt is None or alt.diverged else float(alt.rmse), "kept": bool(ok)}
+            if ok:
+                scores.append(alt)
+                chosen = len(scores) - 1
+                cols = variant
     details = dict(res.info.details)
     details.update({
         "select": "free_run",
@@ -465,6 +482,7 @@ def free_run_selection(
         "path": [s.to_dict() for s in scores],
         "chosen": chosen,
         "significance_terms": [design.term_names[c] for c in sig_cols],
+        "noise_terms": noise_swap,
     })
     if estimator == "auto" and chosen is not None:
         with warnings.catch_warnings():
