@@ -17,10 +17,20 @@ RMSE).  A standard error of a free-run RMSE is not
 available (the errors are strongly autocorrelated), so the tolerance is relative and documented instead.
 
 **Validation data.**  ``validation`` records when given (the ``--validation`` file, the ``--split`` part);
-otherwise the last ``holdout`` fraction (default 25 %) of every identification record is held out: the
-method runs on the first parts, the path is scored on the held-out parts, and the chosen structure is
-re-estimated on all identification data.  The chosen model is always re-estimated on the whole design, its
-intervals are t intervals of that estimate (``interval="t"``).
+otherwise blocked cross-validation (:func:`blocked_folds`, ``folds`` = :data:`DEFAULT_FOLDS` blocks): the
+method runs on all identification data, every path model is fitted on each fold's training records (the
+record without one contiguous block) and its free run scored on the block, the squared errors pooled over
+the blocks; a model diverging on any block is diverged.  With ``holdout`` the last ``holdout`` fraction of
+every identification record is held out instead: the method runs on the first parts and the path is scored
+on the held-out parts.  The chosen model is always re-estimated on the whole design, its intervals are t
+intervals of that estimate (``interval="t"``).
+
+**Noise terms.**  The chosen process structure takes the significance choice's noise terms when that model
+simulates within the parsimony tolerance (the free run cannot judge noise terms).
+
+**Simulation check** (``estimator="auto"``).  The chosen model is also estimated by simulation error on the
+same training data and scored the same way; when that beats the one-step estimate by more than the
+parsimony tolerance (and diverges nowhere), the model is returned re-estimated by simulation error.
 
 This is the paper's Sec. VII cross-validated percent fit, generalised from the scale grid to a method's path.
 """
