@@ -51,6 +51,9 @@ __all__ = [
     "constant_column",
     "step_tolerance",
     "DECISION_MARGIN",
+    "PEM_DECISION_MARGIN",
+    "PEM_HANDOVER_MAX_ROWS",
+    "borderline_for_pem",
     "REMOVALS",
     "JointTest",
     "joint_test",
@@ -361,6 +364,8 @@ class EliminationOutcome:
         The first fit (of the starting model), for the collapse check.
     path : list of list of int
         The columns of every model tested, in order (the elimination path).
+    pem_handover : bool
+        The ``pem_margin`` rule handed the selection over to prediction error.
     """
 
     fit: SubModelFit
@@ -371,6 +376,7 @@ class EliminationOutcome:
     emptied: bool
     start_fit: SubModelFit | None = None
     path: list[list[int]] = field(default_factory=list)
+    pem_handover: bool = False
 
 
 def constant_column(design: Design) -> int | None:
@@ -414,6 +420,36 @@ def step_tolerance(n_rows: int) -> float:
 DECISION_MARGIN = 0.75
 """Decisions within this many standard errors of the boundary are re-taken on a fully converged fit."""
 
+PEM_DECISION_MARGIN = 2.0
+"""Under ``estimator="auto"``: a decision on a model with noise terms within this many standard errors of the
+boundary (on a converged ELS fit) hands the selection over to prediction error (``pem_margin`` option)."""
+
+PEM_HANDOVER_MAX_ROWS = 10_000
+"""The ``pem_margin`` rule applies to designs of at most this many rows: a noise term's t statistic grows
+like √N, so on long records only negligible coefficients sit near the boundary, while a prediction-error fit
+costs more than an ELS fit there (the speed system, N = 80,000: bootstrap 1.3 → 1.9 s, t test 1.2 → 2.7 s on a
+loaded machine with the rule; docs/selection.md decision 11)."""
+
+
+def borderline_for_pem(
+    fitter: SubsetFitter, fit: SubModelFit, sig: Significance, forced: set[int], margin: float
+) -> bool:
+    """Whether a decision on ``fit`` should be re-taken by prediction error (the ``pem_margin`` rule).
+
+    True when the fitter runs ``estimator="auto"`` and has not handed over yet, ``fit`` is an ELS fit
+    with noise terms, and a free noise term of it lies within ``margin`` standard errors of its decision
+    boundary — on designs of at most :data:`PEM_HANDOVER_MAX_ROWS` rows.
+    """
+    if fitter.estimator != "auto" or fitter.use_pem or getattr(fit, "estimator", "") != "els":
+        return False
+    if fitter.n > PEM_HANDOVER_MAX_ROWS:
+        return False
+    if not fitter.noise_mask[fit.cols].any():
+        return False
+    cols = np.asarray(fit.cols, dtype=int)
+    free_noise = fitter.noise_mask[cols] & np.array([int(c) not in forced for c in cols], dtype=bool)
+    return bool(np.any(free_noise & (np.abs(sig.distance) < margin)))
+
 
 def backward_elimination(
     fitter: SubsetFitter,
@@ -427,6 +463,7 @@ def backward_elimination(
     initial_errors: np.ndarray | None = None,
     reentry: str = "final",
     level: float = 0.05,
+    pem_margin: float = 0.0,
 ) -> EliminationOutcome:
     """Backward elimination: fit, test, remove, re-estimate (warm-started), until nothing goes.
 
@@ -459,6 +496,12 @@ def backward_elimination(
         re-entered, so the procedure cannot cycle.
     level : float
         Per-term level of the re-entry screen.
+    pem_margin : float, default 0
+        With the fitter's ``estimator="auto"``: when a free noise term of the current model is within
+        this many standard errors of its decision boundary on a converged ELS fit, the fitter hands over
+        to prediction error for the rest of the selection and the decision is re-taken on the
+        prediction-error fit (ELS is not efficient for the noise model: its standard errors of the
+        noise-term coefficients are larger, so near the boundary the estimator decides).  0: never.
 
     Returns
     -------
@@ -503,6 +546,7 @@ def backward_elimination(
     fits_seen: list[list[int]] = []
     first_fit: SubModelFit | None = None
     n_reentries = 0
+    n_handover = 0
 
     def try_reentry(fit: SubModelFit, eps_now: np.ndarray | None):
         """The removed term with the largest partial F, added if it passes the method's test."""
@@ -541,6 +585,15 @@ def backward_elimination(
         drop = choose(sig, cand, fit)
         if loose_fit and (drop.size == 0 or np.any(sig.distance[drop] > -DECISION_MARGIN)):
             fit = fitter.els(active, initial_errors=eps, **els_options)
+            total_iter += fit.iterations
+            eps = fit.prediction_errors
+            sig = tester(fit)
+            cand = removable(fit, sig)
+            drop = choose(sig, cand, fit)
+        if pem_margin > 0 and has_noise and borderline_for_pem(fitter, fit, sig, forced_set, pem_margin):
+            fitter.use_pem = True
+            n_handover += 1
+            fit = fitter.els(active, start=fit, **els_options)
             total_iter += fit.iterations
             eps = fit.prediction_errors
             sig = tester(fit)
@@ -599,7 +652,7 @@ def backward_elimination(
     if emptied:
         fit = fitter.ls([])
         sig = tester(fit)
-    return EliminationOutcome(fit, sig, history, total_iter, step, emptied, first_fit, fits_seen)
+    return EliminationOutcome(fit, sig, history, total_iter, step, emptied, first_fit, fits_seen, n_handover > 0)
 
 
 def run_backward(
@@ -661,6 +714,9 @@ def run_backward(
     step_tol = opts.get("step_tol", None)
     if step_tol is not None:
         step_tol = float(step_tol)
+    pem_margin = opts.get("pem_margin", PEM_DECISION_MARGIN, kind=float)
+    if not pem_margin >= 0:
+        raise ParameterError(f"pem_margin must be >= 0, got {pem_margin}")
     record_path = bool(opts.get("record_path", False, choices=(False, True)))
     els_kw = opts.els()
     fitter = opts.fitter(design, els_kw, cache)
@@ -710,7 +766,7 @@ def run_backward(
         start = preselected
     elimination = dict(
         tester=tester, forced=forced, removal=removal, els_options=step_kw, step_tol=step_tol, reentry=reentry,
-        level=tester.level,
+        level=tester.level, pem_margin=pem_margin,
     )
     try:
         outcome = backward_elimination(fitter, start, **elimination)
@@ -750,6 +806,8 @@ def run_backward(
         "preselected": None if preselected is None else [fitter.names[c] for c in preselected],
         "els_iterations_total": int(outcome.els_iterations),
         "steps": outcome.steps,
+        "pem_margin": pem_margin,
+        "pem_handover": bool(outcome.pem_handover),
         "seed": seed if isinstance(seed, int | None) else str(seed),
     }
     details.update(tester.info() if hasattr(tester, "info") else {})
