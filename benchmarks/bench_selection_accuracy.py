@@ -190,6 +190,10 @@ NARMAX_METHODS: list[tuple[str, str, dict]] = [
     ("bootstrap pem", "bootstrap", {"estimator": "pem"}),
     ("ttest pem", "ttest", {"estimator": "pem"}),
     ("frols+ttest pem", "frols+ttest", {"estimator": "pem"}),
+    # the defaults before issue 12's second round (ELS decisions throughout, no exchange step)
+    ("bootstrap before", "bootstrap", {"pem_margin": 0.0, "exchange": "never"}),
+    ("ttest before", "ttest", {"pem_margin": 0.0, "exchange": "never"}),
+    ("bootstrap no-exchange", "bootstrap", {"exchange": "never"}),
 ]
 SYSIDENTPY_METHODS = ("sysidentpy-frols-bic", "sysidentpy-metamss")
 

@@ -34,7 +34,7 @@ from scipy import stats
 from ..errors import ParameterError, RankDeficientError
 from ..estimation import ConvergenceWarning, SubModelFit, SubsetFitter
 from ..regressors import Design
-from .forward import frols_preselect
+from .forward import forward_path, frols_preselect
 from .levels import CORRECTIONS_STEP_DOWN, StepDownTester
 from .options import OptionParser
 from .results import HistoryStep, SelectionInfo, SelectionResult, SelectionWarning
@@ -52,6 +52,7 @@ __all__ = [
     "step_tolerance",
     "DECISION_MARGIN",
     "PEM_DECISION_MARGIN",
+    "EXCHANGE_CANDIDATES",
     "PEM_HANDOVER_MAX_ROWS",
     "borderline_for_pem",
     "REMOVALS",
@@ -424,6 +425,9 @@ PEM_DECISION_MARGIN = 2.0
 """Under ``estimator="auto"``: a decision on a model with noise terms within this many standard errors of the
 boundary (on a converged ELS fit) hands the selection over to prediction error (``pem_margin`` option)."""
 
+EXCHANGE_CANDIDATES = 2
+"""``exchange="final"``: the candidates (largest ERR in the place of the left-out term) refitted per noise term."""
+
 PEM_HANDOVER_MAX_ROWS = 10_000
 """The ``pem_margin`` rule applies to designs of at most this many rows: a noise term's t statistic grows
 like √N, so on long records only negligible coefficients sit near the boundary, while a prediction-error fit
@@ -464,6 +468,7 @@ def backward_elimination(
     reentry: str = "final",
     level: float = 0.05,
     pem_margin: float = 0.0,
+    exchange: str = "never",
 ) -> EliminationOutcome:
     """Backward elimination: fit, test, remove, re-estimate (warm-started), until nothing goes.
 
@@ -502,6 +507,17 @@ def backward_elimination(
         to prediction error for the rest of the selection and the decision is re-taken on the
         prediction-error fit (ELS is not efficient for the noise model: its standard errors of the
         noise-term coefficients are larger, so near the boundary the estimator decides).  0: never.
+    exchange : {"final", "never"}, default "never"
+        Once elimination (and re-entry) has converged, try exchanging one free noise term for a
+        candidate outside the model — any term of the design: for each noise term the
+        :data:`EXCHANGE_CANDIDATES` candidates with the largest ERR in its place (given the other terms,
+        least squares on the compressed columns) are refitted by the fitter's estimator; the exchange
+        that lowers the residual sum of squares most at the same model size is made if the new term
+        passes the method's test in the exchanged model, and elimination resumes.  (The screen cannot
+        decide by itself: with the noise columns built from the incumbent's own prediction errors the
+        incumbent always fits best.)  Forward pre-selection and elimination keep
+        whichever of two near-collinear candidates entered first (z(n−1)e(n−1) for u(n−2)e(n−1) when
+        z(n−1) carries u(n−2)); the exchange lets the better-fitting one take its place.
 
     Returns
     -------
@@ -569,6 +585,45 @@ def backward_elimination(
             return (fit_aug, sig_aug, j, pos) if sig_aug.significant[pos] else None
         return None
 
+    n_exchanges = 0
+
+    def try_exchange(fit: SubModelFit, eps_now: np.ndarray | None):
+        """The one-for-one exchange of a noise term that lowers the RSS most, if the new term passes the test."""
+        cols_in = [int(c) for c in fit.cols]
+        free = [i for i, c in enumerate(cols_in) if c not in forced_set and fitter.noise_mask[c]]
+        inside = set(cols_in)
+        outside = [c for c in range(fitter.design.p) if c not in inside]
+        if not free or not outside or n_exchanges >= fitter.design.p:
+            return None
+        all_cols = cols_in + outside
+        t, b, *_ = fitter.compressed(np.asarray(all_cols, dtype=int), eps_now)
+        k = len(cols_in)
+        norms0 = np.sum(t * t, axis=0)
+        best = None
+        for i in free:
+            # the candidates that best take the place of term i given the others (largest ERR)
+            q, _ = np.linalg.qr(np.delete(t[:, :k], i, axis=1))
+            a = t[:, k:] - q @ (q.T @ t[:, k:])
+            r = b - q @ (q.T @ b)
+            nrm2 = np.sum(a * a, axis=0)
+            ok = nrm2 > 1e-10 * norms0[k:]
+            score = np.where(ok, (a.T @ r) ** 2 / np.where(ok, nrm2, 1.0), -1.0)
+            for pos_out in np.argsort(-score)[:EXCHANGE_CANDIDATES]:
+                if score[pos_out] < 0:
+                    break
+                c = outside[int(pos_out)]
+                trial = sorted([*(x for x in cols_in if x != cols_in[i]), c])
+                if frozenset(trial) in visited:
+                    continue
+                fit_new = fitter.els(trial, initial_errors=eps_now, start=fit.start_for_added_terms(), **els_options)
+                if not fit_new.rss < fit.rss * (1.0 - 1e-9) or (best is not None and fit_new.rss >= best[0].rss):
+                    continue
+                sig_new = tester(fit_new)
+                pos = int(np.flatnonzero(fit_new.cols == c)[0])
+                if sig_new.significant[pos]:
+                    best = (fit_new, sig_new, cols_in[i], c, pos)
+        return best
+
     while True:
         fit = fitter.els(active, initial_errors=eps, start=prev, **loose)
         total_iter += fit.iterations
@@ -624,6 +679,30 @@ def backward_elimination(
                 )
                 eps = fit_aug.prediction_errors
                 prev = fit_aug
+                continue
+        if drop.size == 0 and exchange == "final":
+            got = try_exchange(fit, eps)
+            if got is not None:
+                fit_new, sig_new, j, c, pos = got
+                total_iter += fit_new.iterations
+                n_exchanges += 1
+                active = [int(x) for x in fit_new.cols]
+                for action, term in (("remove", j), ("add", c)):
+                    step += 1
+                    history.append(
+                        HistoryStep(
+                            step=step,
+                            action=action,
+                            removed=[names[term]] if action == "remove" else [],
+                            added=[names[term]] if action == "add" else [],
+                            statistic=float(sig_new.statistic[pos]) if action == "add" else None,
+                            statistic_name=sig_new.statistic_name,
+                            n_terms=len(active) - (action == "remove"),
+                            els_iterations=int(fit_new.iterations) if action == "add" else 0,
+                        )
+                    )
+                eps = fit_new.prediction_errors
+                prev = fit_new
                 continue
         if drop.size == 0:
             break
@@ -714,6 +793,7 @@ def run_backward(
     step_tol = opts.get("step_tol", None)
     if step_tol is not None:
         step_tol = float(step_tol)
+    exchange = opts.get("exchange", "final", choices=("final", "never"))
     pem_margin = opts.get("pem_margin", PEM_DECISION_MARGIN, kind=float)
     if not pem_margin >= 0:
         raise ParameterError(f"pem_margin must be >= 0, got {pem_margin}")
@@ -766,7 +846,7 @@ def run_backward(
         start = preselected
     elimination = dict(
         tester=tester, forced=forced, removal=removal, els_options=step_kw, step_tol=step_tol, reentry=reentry,
-        level=tester.level, pem_margin=pem_margin,
+        level=tester.level, pem_margin=pem_margin, exchange=exchange,
     )
     try:
         outcome = backward_elimination(fitter, start, **elimination)
@@ -807,6 +887,7 @@ def run_backward(
         "els_iterations_total": int(outcome.els_iterations),
         "steps": outcome.steps,
         "pem_margin": pem_margin,
+        "exchange": exchange,
         "pem_handover": bool(outcome.pem_handover),
         "seed": seed if isinstance(seed, int | None) else str(seed),
     }
