@@ -309,6 +309,7 @@ def run_narmax(systems: list[str], sizes: list[int], n: int, methods, sid, jobs:
                     "mean_time_s": float(np.mean([r[label]["time"] for r in rows])),
                     "top_spurious": sorted(spurious.items(), key=lambda kv: -kv[1])[:3],
                     "top_missing": sorted(missing.items(), key=lambda kv: -kv[1])[:3],
+                    "classes": classes,  # per realization, for paired comparisons of methods
                 }
             key = f"{system}@{n_samples}"
             results[key] = {"n": n, "N": n_samples, "wall_s": wall, "methods": per}

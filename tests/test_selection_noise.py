@@ -157,3 +157,60 @@ def test_frols_prunes_an_early_entry():
     assert "u(n-2)" in names(design, plain)
     assert names(design, pruned) == set(real.terms)
     assert pruned.info["prune"] is True
+
+
+@pytest.fixture(scope="module")
+def billings_4():
+    """Billings' NARMAX, N = 2,000, seed 4: ELS statistics lose the weak u(n-1)e(n-2) (|t| near 3.1)."""
+    real = get_system("billings").simulate(2000, None, 4)
+    return Design(parse_spec(real.candidates).terms, real.record), set(real.terms)
+
+
+def test_borderline_noise_decision_hands_over_to_prediction_error(billings_4):
+    design, truth = billings_4
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = select_structure(design, "bootstrap", seed=4)
+        els_only = select_structure(design, "bootstrap", seed=4, pem_margin=0)
+        plain_els = select_structure(design, "bootstrap", seed=4, estimator="els")
+    assert res.info["pem_handover"] is True and res.fit.estimator == "pem"
+    assert names(design, res) == truth
+    for other in (els_only, plain_els):
+        assert other.info["pem_handover"] is False and other.fit.estimator == "els"
+        assert truth - names(design, other) == {"u(n-1)*e(n-2)"}
+
+
+def test_pem_handover_is_off_on_long_records(billings_4, monkeypatch):
+    import narmax.selection.elimination as elimination
+
+    design, _ = billings_4
+    monkeypatch.setattr(elimination, "PEM_HANDOVER_MAX_ROWS", design.n_rows - 1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = select_structure(design, "ttest", seed=4)
+    assert res.info["pem_handover"] is False and res.fit.estimator == "els"
+
+
+def test_exchange_replaces_a_collinear_noise_substitute():
+    """narmax-a (benchmark realization 64): z(n-1)e(n-1) stands in for u(n-2)e(n-1); the exchange fixes it."""
+    seed = np.random.SeedSequence([20_240_613, 100, 500]).spawn(65)[64]
+    real = get_system("narmax-a").simulate(500, None, seed)
+    design = Design(parse_spec(NARMAX_CANDIDATES).terms, real.record)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = select_structure(design, "bootstrap", seed=0)
+        before = select_structure(design, "bootstrap", seed=0, exchange="never")
+    assert names(design, before) ^ set(real.terms) == {"u(n-2)*e(n-1)", "z(n-1)*e(n-1)"}
+    assert names(design, res) == set(real.terms)
+    steps = [(h.action, h.added, h.removed) for h in res.history]
+    i = steps.index(("remove", [], ["z(n-1)*e(n-1)"]))
+    assert steps[i + 1] == ("add", ["u(n-2)*e(n-1)"], [])
+    assert res.info["exchange"] == "final" and before.info["exchange"] == "never"
+
+
+def test_pem_margin_and_exchange_options_are_checked(narmax_c):
+    design, _ = narmax_c
+    with pytest.raises(ParameterError, match="pem_margin"):
+        select_structure(design, "ttest", pem_margin=-1)
+    with pytest.raises(ParameterError, match="exchange"):
+        select_structure(design, "bootstrap", exchange="always")

@@ -34,7 +34,7 @@ from scipy import stats
 from ..errors import ParameterError, RankDeficientError
 from ..estimation import ConvergenceWarning, SubModelFit, SubsetFitter
 from ..regressors import Design
-from .forward import forward_path, frols_preselect
+from .forward import frols_preselect
 from .levels import CORRECTIONS_STEP_DOWN, StepDownTester
 from .options import OptionParser
 from .results import HistoryStep, SelectionInfo, SelectionResult, SelectionWarning
