@@ -28,6 +28,14 @@ Inside a selection the hand-over is permanent: ELS's convergence condition is a 
 data's noise model, so one failure predicts the next.  (``extended_least_squares(refine="auto")``
 used to follow a second rule, "hand over after 10 ELS iterations"; this one replaces it.)
 
+**Borderline noise-term decisions.**  Backward elimination (the ``bootstrap`` and ``ttest`` methods) adds
+one trigger of the same permanent hand-over under ``"auto"``: a free noise term of the current model within
+``pem_margin`` (default 2) standard errors of its decision boundary on a converged ELS fit, on designs of at
+most 10,000 rows (:data:`narmax.selection.elimination.PEM_DECISION_MARGIN`, ``PEM_HANDOVER_MAX_ROWS``).  ELS
+converges there but is not efficient for the noise model — its standard errors of the noise coefficients
+are larger than prediction error's (Billings' u(n−1)e(n−2): |t| 4.4 against 5.1) — so near the boundary the
+estimator decides; measured in docs/selection.md (decision 11).
+
 Results name the estimator that actually produced them: ``"ls"`` (no noise terms, so ELS is plain
 least squares), ``"els"``, ``"pem"`` or ``"simulation"``.
 """

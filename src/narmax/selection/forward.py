@@ -22,7 +22,7 @@ Noise terms: the extended orthogonal forward regression
 --------------------------------------------------------
 The e-regressors need prediction errors, which need a model (Billings, Chen & Korenberg 1989;
 Billings 2013, Sec. 3.6).  Pass 1 selects among the process (non-noise) candidates only.  Then, with
-``noise_search="alternate"`` (default), two stages alternate until the term set is stable (at most
+``noise_search="alternate"``, two stages alternate until the term set is stable (at most
 ``noise_passes`` rounds):
 
 * **noise stage** — the selected process terms are entered first (forced), and the noise candidates
@@ -36,7 +36,7 @@ Billings 2013, Sec. 3.6).  Pass 1 selects among the process (non-noise) candidat
   (a lagged output standing in for a moving-average term, or an input lag picked up by
   input-dependent noise) can drop out, and one that the coloured residual masked can enter.
 
-``noise_search="joint"`` is the former scheme: after pass 1, every pass selects among *all*
+``noise_search="joint"`` (the default, measured better: docs/selection.md decision 7): after pass 1, every pass selects among *all*
 candidates at once; noise candidates, whose contribution to the output energy is small, then come
 late in the forward order, after process terms that may stand in for them.
 """
