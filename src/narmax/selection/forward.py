@@ -36,9 +36,9 @@ Billings 2013, Sec. 3.6).  Pass 1 selects among the process (non-noise) candidat
   (a lagged output standing in for a moving-average term, or an input lag picked up by
   input-dependent noise) can drop out, and one that the coloured residual masked can enter.
 
-``noise_search="joint"`` (the default, measured better: docs/selection.md decision 7): after pass 1, every pass selects among *all*
-candidates at once; noise candidates, whose contribution to the output energy is small, then come
-late in the forward order, after process terms that may stand in for them.
+``noise_search="joint"`` (the default, measured better: docs/selection.md decision 7): after pass 1,
+every pass selects among *all* candidates at once; noise candidates, whose contribution to the output
+energy is small, then come late in the forward order, after process terms that may stand in for them.
 """
 
 from __future__ import annotations
