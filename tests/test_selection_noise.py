@@ -214,3 +214,17 @@ def test_pem_margin_and_exchange_options_are_checked(narmax_c):
         select_structure(design, "ttest", pem_margin=-1)
     with pytest.raises(ParameterError, match="exchange"):
         select_structure(design, "bootstrap", exchange="always")
+
+
+def test_narx_candidates_are_untouched_by_the_noise_rules():
+    """Without noise candidates neither the hand-over nor the exchange can act: identical results."""
+    real = get_system("poly-b").simulate(500, None, 2)
+    design = Design(parse_spec(real.candidates).terms, real.record)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for method in ("bootstrap", "ttest"):
+            new = select_structure(design, method, seed=2)
+            old = select_structure(design, method, seed=2, pem_margin=0, exchange="never")
+            assert list(new.selected) == list(old.selected)
+            np.testing.assert_array_equal(new.fit.theta, old.fit.theta)
+            assert new.info["pem_handover"] is False
