@@ -155,8 +155,14 @@ def test_model_records_its_estimator_and_interval_kind():
     u, z = real.u, real.z
     spec = "terms:z(n-1);u(n-2);u(n-2)^2;u(n-1);e(n-1);u(n-1)*e(n-2)"
     # the interval kinds of the methods' own choices (select="free_run" reports t intervals of its re-estimate)
-    t_model = NarmaxRegressor(candidates=spec, method="ttest", select="significance").fit(u, z).model_
+    # pem_margin=0: ELS decisions throughout (by default a borderline noise term hands over to prediction error)
+    t_model = NarmaxRegressor(
+        candidates=spec, method="ttest", select="significance", method_options={"pem_margin": 0}
+    ).fit(u, z).model_
     assert t_model.estimator == "els" and t_model.interval == "t"
+    handed = NarmaxRegressor(candidates=spec, method="ttest", select="significance").fit(u, z)
+    assert handed.model_.estimator == handed.selection_.fit.estimator == "pem"
+    assert handed.selection_.info["pem_handover"] is True
     assert {"t", "p"} <= set(t_model.summary_frame().columns)
     assert "95% Student t" in t_model.summary() and "els" in t_model.summary()
     est = NarmaxRegressor(candidates=spec, method="bootstrap", n_bootstrap=50, select="significance").fit(u, z)
