@@ -78,7 +78,7 @@ def test_billings_narmax_exact_structure(method, seed):
 
 def test_result_records_history_and_statistics(s3):
     design, system = s3
-    res = select_structure(design, "bootstrap", seed=0)
+    res = select_structure(design, "bootstrap", seed=0, pem_margin=0)  # ELS throughout (no hand-over)
     assert res.elapsed_s > 0
     assert res.info["els_iterations"] >= 1 and res.info["els_converged"]
     assert res.info["n_bootstrap"] == 100

@@ -615,7 +615,12 @@ def backward_elimination(
                 trial = sorted([*(x for x in cols_in if x != cols_in[i]), c])
                 if frozenset(trial) in visited:
                     continue
-                fit_new = fitter.els(trial, initial_errors=eps_now, start=fit.start_for_added_terms(), **els_options)
+                try:
+                    fit_new = fitter.els(
+                        trial, initial_errors=eps_now, start=fit.start_for_added_terms(), **els_options
+                    )
+                except (RankDeficientError, FloatingPointError, np.linalg.LinAlgError):
+                    continue  # an exchange that cannot be estimated is not made
                 if not fit_new.rss < fit.rss * (1.0 - 1e-9) or (best is not None and fit_new.rss >= best[0].rss):
                     continue
                 sig_new = tester(fit_new)
@@ -647,13 +652,21 @@ def backward_elimination(
             drop = choose(sig, cand, fit)
         if pem_margin > 0 and has_noise and borderline_for_pem(fitter, fit, sig, forced_set, pem_margin):
             fitter.use_pem = True
-            n_handover += 1
-            fit = fitter.els(active, start=fit, **els_options)
-            total_iter += fit.iterations
-            eps = fit.prediction_errors
-            sig = tester(fit)
-            cand = removable(fit, sig)
-            drop = choose(sig, cand, fit)
+            try:
+                pem = fitter.els(active, start=fit, **els_options)
+            except (RankDeficientError, FloatingPointError, np.linalg.LinAlgError):
+                # the prediction-error fit cannot be formed here (e.g. a rank-deficient gradient):
+                # the selection stays with ELS, and the rule is not tried again
+                fitter.use_pem = False
+                pem_margin = 0.0
+            else:
+                n_handover += 1
+                fit = pem
+                total_iter += fit.iterations
+                eps = fit.prediction_errors
+                sig = tester(fit)
+                cand = removable(fit, sig)
+                drop = choose(sig, cand, fit)
         if step == 0:
             first_fit = fit
         fits_seen.append([int(c) for c in fit.cols])
