@@ -53,6 +53,8 @@ __all__ = [
     "DECISION_MARGIN",
     "PEM_DECISION_MARGIN",
     "EXCHANGE_CANDIDATES",
+    "EXCHANGE_SCREEN",
+    "EXCHANGE_MAX_ROWS",
     "PEM_HANDOVER_MAX_ROWS",
     "borderline_for_pem",
     "REMOVALS",
@@ -428,6 +430,16 @@ boundary (on a converged ELS fit) hands the selection over to prediction error (
 EXCHANGE_CANDIDATES = 2
 """``exchange="final"``: the candidates (largest ERR in the place of the left-out term) refitted per noise term."""
 
+EXCHANGE_MAX_ROWS = 10_000
+"""``exchange="final"`` acts on designs of at most this many rows.  Near-collinear substitutes are a short-record
+failure (at N = 2,000 nothing was missed on the NARMAX systems before the exchange existed, docs/selection.md),
+while on long records the screen and its refits cost O(N) each (the speed system, N = 80,000: t test 0.24 →
+0.58 s, bootstrap 0.34 → 0.76 s on a loaded machine, with the same result)."""
+
+EXCHANGE_SCREEN = 25.0
+"""``exchange="final"``: a candidate whose screened RSS (least squares with the incumbent's noise columns) exceeds
+the incumbent's by more than this many residual variances (a partial F of 25, |t| = 5) is not refitted."""
+
 PEM_HANDOVER_MAX_ROWS = 10_000
 """The ``pem_margin`` rule applies to designs of at most this many rows: a noise term's t statistic grows
 like √N, so on long records only negligible coefficients sit near the boundary, while a prediction-error fit
@@ -511,7 +523,9 @@ def backward_elimination(
         Once elimination (and re-entry) has converged, try exchanging one free noise term for a
         candidate outside the model — any term of the design: for each noise term the
         :data:`EXCHANGE_CANDIDATES` candidates with the largest ERR in its place (given the other terms,
-        least squares on the compressed columns) are refitted by the fitter's estimator; the exchange
+        least squares on the compressed columns; none that screens more than :data:`EXCHANGE_SCREEN`
+        residual variances worse; designs of at most :data:`EXCHANGE_MAX_ROWS` rows) are refitted by the
+        fitter's estimator; the exchange
         that lowers the residual sum of squares most at the same model size is made if the new term
         passes the method's test in the exchanged model, and elimination resumes.  (The screen cannot
         decide by itself: with the noise columns built from the incumbent's own prediction errors the
@@ -593,12 +607,13 @@ def backward_elimination(
         free = [i for i, c in enumerate(cols_in) if c not in forced_set and fitter.noise_mask[c]]
         inside = set(cols_in)
         outside = [c for c in range(fitter.design.p) if c not in inside]
-        if not free or not outside or n_exchanges >= fitter.design.p:
+        if not free or not outside or n_exchanges >= fitter.design.p or fitter.n > EXCHANGE_MAX_ROWS:
             return None
         all_cols = cols_in + outside
         t, b, *_ = fitter.compressed(np.asarray(all_cols, dtype=int), eps_now)
         k = len(cols_in)
         norms0 = np.sum(t * t, axis=0)
+        sigma2 = fit.rss / max(fit.dof, 1)
         best = None
         for i in free:
             # the candidates that best take the place of term i given the others (largest ERR)
@@ -608,8 +623,11 @@ def backward_elimination(
             nrm2 = np.sum(a * a, axis=0)
             ok = nrm2 > 1e-10 * norms0[k:]
             score = np.where(ok, (a.T @ r) ** 2 / np.where(ok, nrm2, 1.0), -1.0)
+            a_i = t[:, i] - q @ (q.T @ t[:, i])
+            score_i = float(a_i @ r) ** 2 / max(float(a_i @ a_i), np.finfo(float).tiny)
             for pos_out in np.argsort(-score)[:EXCHANGE_CANDIDATES]:
-                if score[pos_out] < 0:
+                # the screened RSS increase, in residual variances: a refit cannot close a wide gap
+                if score[pos_out] < 0 or (score_i - score[pos_out]) > EXCHANGE_SCREEN * sigma2:
                     break
                 c = outside[int(pos_out)]
                 trial = sorted([*(x for x in cols_in if x != cols_in[i]), c])
