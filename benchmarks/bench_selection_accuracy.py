@@ -190,6 +190,10 @@ NARMAX_METHODS: list[tuple[str, str, dict]] = [
     ("bootstrap pem", "bootstrap", {"estimator": "pem"}),
     ("ttest pem", "ttest", {"estimator": "pem"}),
     ("frols+ttest pem", "frols+ttest", {"estimator": "pem"}),
+    # the defaults before issue 12's second round (ELS decisions throughout, no exchange step)
+    ("bootstrap before", "bootstrap", {"pem_margin": 0.0, "exchange": "never"}),
+    ("ttest before", "ttest", {"pem_margin": 0.0, "exchange": "never"}),
+    ("bootstrap no-exchange", "bootstrap", {"exchange": "never"}),
 ]
 SYSIDENTPY_METHODS = ("sysidentpy-frols-bic", "sysidentpy-metamss")
 
@@ -305,6 +309,7 @@ def run_narmax(systems: list[str], sizes: list[int], n: int, methods, sid, jobs:
                     "mean_time_s": float(np.mean([r[label]["time"] for r in rows])),
                     "top_spurious": sorted(spurious.items(), key=lambda kv: -kv[1])[:3],
                     "top_missing": sorted(missing.items(), key=lambda kv: -kv[1])[:3],
+                    "classes": classes,  # per realization, for paired comparisons of methods
                 }
             key = f"{system}@{n_samples}"
             results[key] = {"n": n, "N": n_samples, "wall_s": wall, "methods": per}

@@ -51,6 +51,12 @@ __all__ = [
     "constant_column",
     "step_tolerance",
     "DECISION_MARGIN",
+    "PEM_DECISION_MARGIN",
+    "EXCHANGE_CANDIDATES",
+    "EXCHANGE_SCREEN",
+    "EXCHANGE_MAX_ROWS",
+    "PEM_HANDOVER_MAX_ROWS",
+    "borderline_for_pem",
     "REMOVALS",
     "JointTest",
     "joint_test",
@@ -361,6 +367,8 @@ class EliminationOutcome:
         The first fit (of the starting model), for the collapse check.
     path : list of list of int
         The columns of every model tested, in order (the elimination path).
+    pem_handover : bool
+        The ``pem_margin`` rule handed the selection over to prediction error.
     """
 
     fit: SubModelFit
@@ -371,6 +379,7 @@ class EliminationOutcome:
     emptied: bool
     start_fit: SubModelFit | None = None
     path: list[list[int]] = field(default_factory=list)
+    pem_handover: bool = False
 
 
 def constant_column(design: Design) -> int | None:
@@ -414,6 +423,49 @@ def step_tolerance(n_rows: int) -> float:
 DECISION_MARGIN = 0.75
 """Decisions within this many standard errors of the boundary are re-taken on a fully converged fit."""
 
+PEM_DECISION_MARGIN = 2.0
+"""Under ``estimator="auto"``: a decision on a model with noise terms within this many standard errors of the
+boundary (on a converged ELS fit) hands the selection over to prediction error (``pem_margin`` option)."""
+
+EXCHANGE_CANDIDATES = 2
+"""``exchange="final"``: the candidates (largest ERR in the place of the left-out term) refitted per noise term."""
+
+EXCHANGE_MAX_ROWS = 10_000
+"""``exchange="final"`` acts on designs of at most this many rows.  Near-collinear substitutes are a short-record
+failure (at N = 2,000 nothing was missed on the NARMAX systems before the exchange existed, docs/selection.md),
+while on long records the screen and its refits cost O(N) each (the speed system, N = 80,000: t test 0.24 →
+0.58 s, bootstrap 0.34 → 0.76 s on a loaded machine, with the same result)."""
+
+EXCHANGE_SCREEN = 25.0
+"""``exchange="final"``: a candidate whose screened RSS (least squares with the incumbent's noise columns) exceeds
+the incumbent's by more than this many residual variances (a partial F of 25, |t| = 5) is not refitted."""
+
+PEM_HANDOVER_MAX_ROWS = 10_000
+"""The ``pem_margin`` rule applies to designs of at most this many rows: a noise term's t statistic grows
+like √N, so on long records only negligible coefficients sit near the boundary, while a prediction-error fit
+costs more than an ELS fit there (the speed system, N = 80,000: bootstrap 1.3 → 1.9 s, t test 1.2 → 2.7 s on a
+loaded machine with the rule; docs/selection.md decision 11)."""
+
+
+def borderline_for_pem(
+    fitter: SubsetFitter, fit: SubModelFit, sig: Significance, forced: set[int], margin: float
+) -> bool:
+    """Whether a decision on ``fit`` should be re-taken by prediction error (the ``pem_margin`` rule).
+
+    True when the fitter runs ``estimator="auto"`` and has not handed over yet, ``fit`` is an ELS fit
+    with noise terms, and a free noise term of it lies within ``margin`` standard errors of its decision
+    boundary — on designs of at most :data:`PEM_HANDOVER_MAX_ROWS` rows.
+    """
+    if fitter.estimator != "auto" or fitter.use_pem or getattr(fit, "estimator", "") != "els":
+        return False
+    if fitter.n > PEM_HANDOVER_MAX_ROWS:
+        return False
+    if not fitter.noise_mask[fit.cols].any():
+        return False
+    cols = np.asarray(fit.cols, dtype=int)
+    free_noise = fitter.noise_mask[cols] & np.array([int(c) not in forced for c in cols], dtype=bool)
+    return bool(np.any(free_noise & (np.abs(sig.distance) < margin)))
+
 
 def backward_elimination(
     fitter: SubsetFitter,
@@ -427,6 +479,8 @@ def backward_elimination(
     initial_errors: np.ndarray | None = None,
     reentry: str = "final",
     level: float = 0.05,
+    pem_margin: float = 0.0,
+    exchange: str = "never",
 ) -> EliminationOutcome:
     """Backward elimination: fit, test, remove, re-estimate (warm-started), until nothing goes.
 
@@ -459,6 +513,25 @@ def backward_elimination(
         re-entered, so the procedure cannot cycle.
     level : float
         Per-term level of the re-entry screen.
+    pem_margin : float, default 0
+        With the fitter's ``estimator="auto"``: when a free noise term of the current model is within
+        this many standard errors of its decision boundary on a converged ELS fit, the fitter hands over
+        to prediction error for the rest of the selection and the decision is re-taken on the
+        prediction-error fit (ELS is not efficient for the noise model: its standard errors of the
+        noise-term coefficients are larger, so near the boundary the estimator decides).  0: never.
+    exchange : {"final", "never"}, default "never"
+        Once elimination (and re-entry) has converged, try exchanging one free noise term for a
+        candidate outside the model — any term of the design: for each noise term the
+        :data:`EXCHANGE_CANDIDATES` candidates with the largest ERR in its place (given the other terms,
+        least squares on the compressed columns; none that screens more than :data:`EXCHANGE_SCREEN`
+        residual variances worse; designs of at most :data:`EXCHANGE_MAX_ROWS` rows) are refitted by the
+        fitter's estimator; the exchange
+        that lowers the residual sum of squares most at the same model size is made if the new term
+        passes the method's test in the exchanged model, and elimination resumes.  (The screen cannot
+        decide by itself: with the noise columns built from the incumbent's own prediction errors the
+        incumbent always fits best.)  Forward pre-selection and elimination keep
+        whichever of two near-collinear candidates entered first (z(n−1)e(n−1) for u(n−2)e(n−1) when
+        z(n−1) carries u(n−2)); the exchange lets the better-fitting one take its place.
 
     Returns
     -------
@@ -503,6 +576,7 @@ def backward_elimination(
     fits_seen: list[list[int]] = []
     first_fit: SubModelFit | None = None
     n_reentries = 0
+    n_handover = 0
 
     def try_reentry(fit: SubModelFit, eps_now: np.ndarray | None):
         """The removed term with the largest partial F, added if it passes the method's test."""
@@ -525,6 +599,54 @@ def backward_elimination(
             return (fit_aug, sig_aug, j, pos) if sig_aug.significant[pos] else None
         return None
 
+    n_exchanges = 0
+
+    def try_exchange(fit: SubModelFit, eps_now: np.ndarray | None):
+        """The one-for-one exchange of a noise term that lowers the RSS most, if the new term passes the test."""
+        cols_in = [int(c) for c in fit.cols]
+        free = [i for i, c in enumerate(cols_in) if c not in forced_set and fitter.noise_mask[c]]
+        inside = set(cols_in)
+        outside = [c for c in range(fitter.design.p) if c not in inside]
+        if not free or not outside or n_exchanges >= fitter.design.p or fitter.n > EXCHANGE_MAX_ROWS:
+            return None
+        all_cols = cols_in + outside
+        t, b, *_ = fitter.compressed(np.asarray(all_cols, dtype=int), eps_now)
+        k = len(cols_in)
+        norms0 = np.sum(t * t, axis=0)
+        sigma2 = fit.rss / max(fit.dof, 1)
+        best = None
+        for i in free:
+            # the candidates that best take the place of term i given the others (largest ERR)
+            q, _ = np.linalg.qr(np.delete(t[:, :k], i, axis=1))
+            a = t[:, k:] - q @ (q.T @ t[:, k:])
+            r = b - q @ (q.T @ b)
+            nrm2 = np.sum(a * a, axis=0)
+            ok = nrm2 > 1e-10 * norms0[k:]
+            score = np.where(ok, (a.T @ r) ** 2 / np.where(ok, nrm2, 1.0), -1.0)
+            a_i = t[:, i] - q @ (q.T @ t[:, i])
+            score_i = float(a_i @ r) ** 2 / max(float(a_i @ a_i), np.finfo(float).tiny)
+            for pos_out in np.argsort(-score)[:EXCHANGE_CANDIDATES]:
+                # the screened RSS increase, in residual variances: a refit cannot close a wide gap
+                if score[pos_out] < 0 or (score_i - score[pos_out]) > EXCHANGE_SCREEN * sigma2:
+                    break
+                c = outside[int(pos_out)]
+                trial = sorted([*(x for x in cols_in if x != cols_in[i]), c])
+                if frozenset(trial) in visited:
+                    continue
+                try:
+                    fit_new = fitter.els(
+                        trial, initial_errors=eps_now, start=fit.start_for_added_terms(), **els_options
+                    )
+                except (RankDeficientError, FloatingPointError, np.linalg.LinAlgError):
+                    continue  # an exchange that cannot be estimated is not made
+                if not fit_new.rss < fit.rss * (1.0 - 1e-9) or (best is not None and fit_new.rss >= best[0].rss):
+                    continue
+                sig_new = tester(fit_new)
+                pos = int(np.flatnonzero(fit_new.cols == c)[0])
+                if sig_new.significant[pos]:
+                    best = (fit_new, sig_new, cols_in[i], c, pos)
+        return best
+
     while True:
         fit = fitter.els(active, initial_errors=eps, start=prev, **loose)
         total_iter += fit.iterations
@@ -546,6 +668,23 @@ def backward_elimination(
             sig = tester(fit)
             cand = removable(fit, sig)
             drop = choose(sig, cand, fit)
+        if pem_margin > 0 and has_noise and borderline_for_pem(fitter, fit, sig, forced_set, pem_margin):
+            fitter.use_pem = True
+            try:
+                pem = fitter.els(active, start=fit, **els_options)
+            except (RankDeficientError, FloatingPointError, np.linalg.LinAlgError):
+                # the prediction-error fit cannot be formed here (e.g. a rank-deficient gradient):
+                # the selection stays with ELS, and the rule is not tried again
+                fitter.use_pem = False
+                pem_margin = 0.0
+            else:
+                n_handover += 1
+                fit = pem
+                total_iter += fit.iterations
+                eps = fit.prediction_errors
+                sig = tester(fit)
+                cand = removable(fit, sig)
+                drop = choose(sig, cand, fit)
         if step == 0:
             first_fit = fit
         fits_seen.append([int(c) for c in fit.cols])
@@ -571,6 +710,30 @@ def backward_elimination(
                 )
                 eps = fit_aug.prediction_errors
                 prev = fit_aug
+                continue
+        if drop.size == 0 and exchange == "final":
+            got = try_exchange(fit, eps)
+            if got is not None:
+                fit_new, sig_new, j, c, pos = got
+                total_iter += fit_new.iterations
+                n_exchanges += 1
+                active = [int(x) for x in fit_new.cols]
+                for action, term in (("remove", j), ("add", c)):
+                    step += 1
+                    history.append(
+                        HistoryStep(
+                            step=step,
+                            action=action,
+                            removed=[names[term]] if action == "remove" else [],
+                            added=[names[term]] if action == "add" else [],
+                            statistic=float(sig_new.statistic[pos]) if action == "add" else None,
+                            statistic_name=sig_new.statistic_name,
+                            n_terms=len(active) - (action == "remove"),
+                            els_iterations=int(fit_new.iterations) if action == "add" else 0,
+                        )
+                    )
+                eps = fit_new.prediction_errors
+                prev = fit_new
                 continue
         if drop.size == 0:
             break
@@ -599,7 +762,7 @@ def backward_elimination(
     if emptied:
         fit = fitter.ls([])
         sig = tester(fit)
-    return EliminationOutcome(fit, sig, history, total_iter, step, emptied, first_fit, fits_seen)
+    return EliminationOutcome(fit, sig, history, total_iter, step, emptied, first_fit, fits_seen, n_handover > 0)
 
 
 def run_backward(
@@ -661,6 +824,10 @@ def run_backward(
     step_tol = opts.get("step_tol", None)
     if step_tol is not None:
         step_tol = float(step_tol)
+    exchange = opts.get("exchange", "final", choices=("final", "never"))
+    pem_margin = opts.get("pem_margin", PEM_DECISION_MARGIN, kind=float)
+    if not pem_margin >= 0:
+        raise ParameterError(f"pem_margin must be >= 0, got {pem_margin}")
     record_path = bool(opts.get("record_path", False, choices=(False, True)))
     els_kw = opts.els()
     fitter = opts.fitter(design, els_kw, cache)
@@ -710,7 +877,7 @@ def run_backward(
         start = preselected
     elimination = dict(
         tester=tester, forced=forced, removal=removal, els_options=step_kw, step_tol=step_tol, reentry=reentry,
-        level=tester.level,
+        level=tester.level, pem_margin=pem_margin, exchange=exchange,
     )
     try:
         outcome = backward_elimination(fitter, start, **elimination)
@@ -750,6 +917,9 @@ def run_backward(
         "preselected": None if preselected is None else [fitter.names[c] for c in preselected],
         "els_iterations_total": int(outcome.els_iterations),
         "steps": outcome.steps,
+        "pem_margin": pem_margin,
+        "exchange": exchange,
+        "pem_handover": bool(outcome.pem_handover),
         "seed": seed if isinstance(seed, int | None) else str(seed),
     }
     details.update(tester.info() if hasattr(tester, "info") else {})
