@@ -69,6 +69,75 @@ def _recurse(x, mult, term_ptr, a_lag, a_ipow, a_kind, a_param, a_opow, buf, tar
     return pred
 
 
+@numba.njit(cache=True)
+def _atom_transform(v: float, ipow: int, kind: int, param: float, opow: int) -> float:
+    if ipow != 1:
+        v = v**ipow
+    if kind != 0:
+        v = _basis_value(kind, v, param)
+    if opow != 1:
+        v = v**opow
+    return v
+
+
+@numba.njit(cache=True)
+def _recurse_cached(x, mult, term_ptr, a_lag, a_tid, t_ipow, t_kind, t_param, t_opow, buf, target, start, mode):
+    """:func:`_recurse` with every distinct atom transform of the fed-back signal evaluated once per sample.
+
+    The atoms of :func:`_recurse` (``a_lag``, and per atom the transform ``a_tid`` into the table
+    ``t_ipow, t_kind, t_param, t_opow``) are values ``f_t(buf[n - lag])``; here ``f_t(buf[n])`` is computed
+    once, when ``buf[n]`` is set, and kept in a table, instead of once per atom and lag (for the 27-term tanh
+    set: one tanh per sample instead of four).  Same arithmetic in the same order, so the same bits.  ``mult``
+    may have a single row (a constant multiplier per term).
+    """
+    n_total = buf.shape[0]
+    n_terms = term_ptr.shape[0] - 1
+    n_tr = t_ipow.shape[0]
+    pred = np.empty(n_total)
+    tab = np.empty((n_total, n_tr))
+    for n in range(start):
+        for t in range(n_tr):
+            tab[n, t] = _atom_transform(buf[n], t_ipow[t], t_kind[t], t_param[t], t_opow[t])
+    row_step = 1 if mult.shape[0] > 1 else 0
+    for n in range(start, n_total):
+        acc = x[n - start]
+        r = (n - start) * row_step
+        for j in range(n_terms):
+            prod = mult[r, j]
+            for a in range(term_ptr[j], term_ptr[j + 1]):
+                prod *= tab[n - a_lag[a], a_tid[a]]
+            acc += prod
+        pred[n] = acc
+        if mode == 0:
+            v = target[n] - acc
+        else:
+            v = acc
+        buf[n] = v
+        for t in range(n_tr):
+            tab[n, t] = _atom_transform(v, t_ipow[t], t_kind[t], t_param[t], t_opow[t])
+    return pred
+
+
+def _cached_encoding(encoded):
+    """The table form of :func:`_compile_feedback`'s encoding for :func:`_recurse_cached`."""
+    ptr, lag, ipow, kind, param, opow = encoded
+    table: dict[tuple, int] = {}
+    tid = []
+    for spec in zip(ipow.tolist(), kind.tolist(), param.tolist(), opow.tolist(), strict=True):
+        tid.append(table.setdefault(spec, len(table)))
+    specs = list(table)
+    as_int = lambda v: np.asarray(v, dtype=np.int64)  # noqa: E731
+    return (
+        ptr,
+        lag,
+        as_int(tid),
+        as_int([s[0] for s in specs]),
+        as_int([s[1] for s in specs]),
+        np.asarray([s[2] for s in specs], dtype=float),
+        as_int([s[3] for s in specs]),
+    )
+
+
 def _compile_feedback(atoms_per_term: list[list[tuple]]):
     """Encode the fed-back atoms for the numba kernel, or return None if one is not supported."""
     ptr = [0]
@@ -155,6 +224,7 @@ class Recursion:
         self.static = static_cols  # the static multiplier of every fed-back term
         self.fb_atoms = fb_atoms
         self.encoded = _compile_feedback(fb_atoms)
+        self._cached = None if self.encoded is None else _cached_encoding(self.encoded)
         self.target = np.asarray(record.z, dtype=float)
 
     def run(self, theta: np.ndarray, initial: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -201,7 +271,7 @@ class Recursion:
                 signals = {**self.known, self.feedback: buf}
                 pred = _python_recurse(x, mult, self.fb_atoms, buf, self.target, self.start, mode, signals)
             else:
-                pred = _recurse(x, mult, *self.encoded, buf, self.target, self.start, mode)
+                pred = _recurse_cached(x, mult, *self._cached, buf, self.target, self.start, mode)
         pred[: self.start] = np.nan
         return pred, buf
 

@@ -38,6 +38,8 @@ __all__ = [
     "filtered",
     "basis_of_errors",
     "spectral_radius",
+    "constant_filter",
+    "FilteredColumns",
 ]
 
 
@@ -271,3 +273,155 @@ def spectral_radius(design: Design, cols: np.ndarray, theta: np.ndarray, signal:
     for k, v in coef.items():
         poly[k] = sign * v
     return float(np.max(np.abs(np.roots(poly)))) if len(poly) > 1 else 0.0
+
+
+def constant_filter(design: Design, cols: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """The smooth error filter of :func:`filter_coefficients` as constants, or None when it varies in time.
+
+    When every noise term of the sub-model that is not a basis of errors is a plain lagged error
+    ``e(n-k)``, a_k(n) is that term's coefficient at every row: the filter is 1/C(q) with constant
+    coefficients.  Returns ``(lags, coefs)`` with the lags of :func:`filter_coefficients` (zero
+    coefficients included), so that ``a[l, :] == coefs[l]``.
+    """
+    coefs: dict[int, float] = {}
+    max_lag = 0
+    for c, th in zip(cols, theta, strict=True):
+        term = design.terms[int(c)]
+        if not design.noise_mask[int(c)] or basis_of_errors(term):
+            continue
+        f = term.factors
+        if len(f) != 1 or not isinstance(f[0][0], Lagged) or f[0][0].signal != "e" or f[0][1] != 1:
+            return None
+        lag = f[0][0].lag
+        coefs[lag] = coefs.get(lag, 0.0) + float(th) * 1.0
+        max_lag = max(max_lag, lag)
+    lags = np.arange(1, max_lag + 1, dtype=np.int64)
+    return lags, np.array([coefs.get(int(k), 0.0) for k in lags], dtype=float)
+
+
+@numba.njit(cache=True)
+def _filtered_columns(fixed, src, tvals, tid, tlag, lags, coefs, offsets, pad_base, zero_rows):  # pragma: no cover
+    """Columns assembled from the fixed design columns and the transformed errors, filtered by a constant
+    filter and zeroed on ``zero_rows``, in one pass (the arithmetic of :func:`ar_filter`, element by element)."""
+    n = fixed.shape[0]
+    k = src.shape[0]
+    out = np.empty((n, k))
+    for r in range(offsets.shape[0] - 1):
+        lo = offsets[r]
+        hi = offsets[r + 1]
+        base = pad_base[r]
+        for i in range(lo, hi):
+            for j in range(k):
+                t = tid[j]
+                if t < 0:
+                    out[i, j] = fixed[i, src[j]]
+                else:
+                    out[i, j] = tvals[t, base + i - tlag[j]]
+            for li in range(lags.shape[0]):
+                m = i - lags[li]
+                if m < lo:
+                    continue
+                c = coefs[li]
+                if c != 0.0:
+                    for j in range(k):
+                        out[i, j] -= c * out[m, j]
+    for q in range(zero_rows.shape[0]):
+        for j in range(k):
+            out[zero_rows[q], j] = 0.0
+    return out
+
+
+class FilteredColumns:
+    """Design columns (noise columns built from given errors) through a constant error filter, in one pass.
+
+    What ``filtered(design, design.matrix(eps, cols), lags, a, keep)`` computes when the filter is constant
+    (:func:`constant_filter`), bit for bit, without the intermediate matrices: the process columns are read
+    from the design's fixed columns, every distinct transform of the errors (``e``, ``tanh[e/s]`` …) is
+    evaluated once over the padded error signal with the same numpy operations as the regressor builder, and
+    one compiled pass assembles, filters and zeroes the burn-in rows.  ``ok`` is False when a column is not
+    of that form (a noise term that multiplies e with another signal, a user-defined basis): the caller then
+    takes the general path.
+
+    Parameters
+    ----------
+    design : Design
+        Candidate terms and records.
+    cols : sequence of int
+        The columns.
+    """
+
+    def __init__(self, design: Design, cols) -> None:
+        self.design = design
+        self.cols = np.asarray(cols, dtype=int)
+        self.ok = hasattr(design, "_fixed")
+        k = self.cols.size
+        self.src = np.zeros(k, dtype=np.int64)
+        self.tid = np.full(k, -1, dtype=np.int64)
+        self.tlag = np.zeros(k, dtype=np.int64)
+        self.transforms: list[tuple] = []
+        table: dict[tuple, int] = {}
+        for j, c in enumerate(self.cols):
+            c = int(c)
+            if not design.noise_mask[c]:
+                self.src[j] = c
+                continue
+            spec = _transform_spec(design.terms[c])
+            if spec is None:
+                self.ok = False
+                return
+            lag, key = spec
+            self.tid[j] = table.setdefault(key, len(table))
+            self.tlag[j] = lag
+        self.transforms = list(table)
+        rows = [r.n_samples for r in design.records]
+        self.pad_off = np.concatenate([[0], np.cumsum(rows)]).astype(np.int64)
+        self.offsets = np.asarray(design.offsets, dtype=np.int64)
+        # padded index of row i of record r: pad_off[r] + max_lag + (i − offsets[r])
+        self.pad_base = (self.pad_off[:-1] + design.max_lag - self.offsets[:-1]).astype(np.int64)
+
+    def __call__(
+        self, eps: np.ndarray | None, lags: np.ndarray, coefs: np.ndarray, zero_rows: np.ndarray
+    ) -> np.ndarray:
+        """The filtered columns (n_rows × k, C order) for errors ``eps`` (None: zero errors)."""
+        design = self.design
+        if self.transforms:
+            padded = np.zeros(int(self.pad_off[-1]))
+            if eps is not None:
+                for lo, hi, base in zip(self.offsets[:-1], self.offsets[1:], self.pad_base, strict=True):
+                    padded[base + lo : base + hi] = eps[lo:hi]
+            tvals = np.empty((len(self.transforms), padded.size))
+            for t, key in enumerate(self.transforms):
+                tvals[t] = _apply_transform(key, padded)
+        else:
+            tvals = np.zeros((0, 1))
+        with np.errstate(all="ignore"):
+            return _filtered_columns(
+                design._fixed, self.src, tvals, self.tid, self.tlag, np.asarray(lags, dtype=np.int64),
+                np.asarray(coefs, dtype=float), self.offsets, self.pad_base, zero_rows,
+            )
+
+
+def _transform_spec(term) -> tuple[int, tuple] | None:
+    """(lag, transform key) of a noise term that is one function of one lagged error, else None."""
+    if len(term.factors) != 1:
+        return None
+    atom, power = term.factors[0]
+    if isinstance(atom, Lagged):
+        return (atom.lag, ("lag", int(power))) if atom.signal == "e" else None
+    inner = atom.inner.factors
+    if atom.basis.kernel_id == 0 or len(inner) != 1 or not isinstance(inner[0][0], Lagged):
+        return None
+    if inner[0][0].signal != "e":
+        return None
+    return inner[0][0].lag, ("basis", atom.basis, atom.param, int(inner[0][1]), int(power))
+
+
+def _apply_transform(key: tuple, e: np.ndarray) -> np.ndarray:
+    """The values of a transform over the whole padded error signal: the operations of the regressor builder."""
+    if key[0] == "lag":
+        power = key[1]
+        return e**power if power > 1 else e
+    _, basis, param, ipow, power = key
+    inner = e**ipow if ipow > 1 else e
+    col = np.asarray(basis.func(inner, param), dtype=float)
+    return col**power if power > 1 else col

@@ -26,11 +26,18 @@ import numpy as np
 import scipy.linalg
 
 from ..errors import RankDeficientError
-from ..recursion import _compile_feedback, _recurse
+from ..recursion import _cached_encoding, _compile_feedback, _recurse_cached
 from ..regressors import Design
 from .bootstrap_kernel import IndexBlocks, blocked_product, index_blocks
 from .els_loop import divergence_error, divergence_limit
-from .error_filter import filter_coefficients, filtered, prediction_errors, spectral_radius
+from .error_filter import (
+    FilteredColumns,
+    constant_filter,
+    filter_coefficients,
+    filtered,
+    prediction_errors,
+    spectral_radius,
+)
 from .fits import SubModelFit
 from .lstsq import unscaled_covariance
 from .results import PEMResult
@@ -61,16 +68,32 @@ class PemFit(SubModelFit):
         Ψ̃ = −∂ε/∂θ at the estimate (zero outside ``keep``).
     lags, a : ndarray
         The error filter of Ψ̃ (:func:`narmax.estimation.error_filter.filter_coefficients`), reused
-        by score tests.
+        by score tests (``a`` is None when the filter is constant: ``filter_coefs``).
     keep : ndarray of bool or None
         Rows of the criterion (None: all).
+    filter_coefs : ndarray or None
+        The filter's coefficients when they are constant (:func:`~narmax.estimation.error_filter.constant_filter`;
+        then ``a[l, :] == filter_coefs[l]``), else None.
     """
 
     r: np.ndarray
     g: np.ndarray
     lags: np.ndarray
-    a: np.ndarray
+    a: np.ndarray | None
     keep: np.ndarray | None = None
+    filter_coefs: np.ndarray | None = None
+
+    def filter_columns(self, design: Design, x_cols: np.ndarray) -> np.ndarray:
+        """The design columns ``x_cols`` (noise columns from ``eps_in``) through this fit's error filter,
+        zero outside ``keep``."""
+        if self.filter_coefs is not None:
+            plan = FilteredColumns(design, x_cols)
+            if plan.ok:
+                return plan(self.eps_in, self.lags, self.filter_coefs, _zero_rows(self.keep))
+        a = self.a
+        if a is None:
+            a = np.repeat(self.filter_coefs[:, None], design.n_rows, axis=1)
+        return filtered(design, design.matrix(self.eps_in, x_cols), self.lags, a, self.keep)
 
     @property
     def estimator(self) -> str:
@@ -186,7 +209,7 @@ class PemFit(SubModelFit):
         """
         design = fitter.design
         cand = np.asarray(candidates, dtype=int)
-        x = filtered(design, design.matrix(self.eps_in, cand), self.lags, self.a, self.keep)
+        x = self.filter_columns(design, cand)
         k = self.k
         dof = self.dof - 1
         eps = self.residuals
@@ -291,6 +314,41 @@ def _gradient_matrix(design: Design, cols: np.ndarray, theta: np.ndarray, eps: n
     return filtered(design, psi, lags, a, keep), lags, a
 
 
+def _zero_rows(keep: np.ndarray | None) -> np.ndarray:
+    """Rows outside the criterion (burn-in), as indices."""
+    return np.zeros(0, dtype=np.int64) if keep is None else np.flatnonzero(~keep).astype(np.int64)
+
+
+class _Gradient:
+    """Ψ̃ of one sub-model at any θ, set up once per fit.
+
+    With a constant error filter (the noise model's plain lags ``e(n-k)``; bases of e enter pseudo-linearly)
+    and noise columns that are functions of one lagged error, one compiled pass builds, filters and zeroes
+    the columns (:class:`~narmax.estimation.error_filter.FilteredColumns`); otherwise the general path
+    (:func:`_gradient_matrix`).  Both give the same bits.
+    """
+
+    def __init__(self, design: Design, cols: np.ndarray, keep: np.ndarray | None) -> None:
+        self.design = design
+        self.cols = cols
+        self.keep = keep
+        self.plan = FilteredColumns(design, cols)
+        self.zero_rows = _zero_rows(keep)
+        self.psi: np.ndarray | None = None
+
+    def __call__(self, theta: np.ndarray, eps: np.ndarray):
+        """(Ψ̃, lags, a or None, constant coefficients or None) at ``theta`` with prediction errors ``eps``."""
+        if self.plan.ok:
+            cf = constant_filter(self.design, self.cols, theta)
+            if cf is not None:
+                lags, coefs = cf
+                return self.plan(eps, lags, coefs, self.zero_rows), lags, None, coefs
+        if self.psi is None:
+            self.psi = _regressor_buffer(self.design, self.cols)
+        g, lags, a = _gradient_matrix(self.design, self.cols, theta, eps, self.keep, self.psi)
+        return g, lags, a, None
+
+
 def _regressor_buffer(design: Design, cols: np.ndarray) -> np.ndarray:
     """A C-ordered Ψ of the sub-model: process columns filled, noise columns zero (see :func:`_fill_noise_columns`)."""
     return np.ascontiguousarray(design.matrix(None, cols))
@@ -355,8 +413,20 @@ class _ErrorRecursion:
         if all(t.signals <= {"e"} for t in terms) and hasattr(design, "_fixed"):
             self.encoded = _compile_feedback([list(t.factors) for t in terms])
         if self.encoded is not None:
+            self.encoded = _cached_encoding(self.encoded)
             self.full_theta = np.zeros(design.p)  # process part = fixed columns @ θ scattered over all columns
             self.targets = [np.asarray(r.z, dtype=float) for r in design.records]
+        self._x_key: bytes | None = None
+        self._x: np.ndarray | None = None
+
+    def _process_part(self, theta: np.ndarray) -> np.ndarray:
+        """Ψ_p θ_p (the fixed columns' contribution), kept for the next call with the same process coefficients."""
+        key = theta[self.proc].tobytes()
+        if key != self._x_key:
+            self.full_theta[self.cols[self.proc]] = theta[self.proc]
+            self._x = self.design._fixed @ self.full_theta
+            self._x_key = key
+        return self._x
 
     def __call__(self, theta: np.ndarray) -> tuple[np.ndarray, float]:
         """Prediction errors at ``theta`` on all rows, and their energy on the rows in ``keep`` (inf when not finite).
@@ -369,19 +439,22 @@ class _ErrorRecursion:
             if self.encoded is None:
                 eps = prediction_errors(design, self.cols, theta)
             else:
-                self.full_theta[self.cols[self.proc]] = theta[self.proc]
-                x = design._fixed @ self.full_theta
+                x = self._process_part(theta)
                 start = design.max_lag
-                parts = []
-                for r, lo, hi, target in zip(
-                    design.records, design.offsets[:-1], design.offsets[1:], self.targets, strict=True
-                ):
-                    mult = np.empty((hi - lo, self.fb.size))
-                    mult[:] = theta[self.fb]
-                    buf = np.zeros(r.n_samples)
-                    _recurse(x[lo:hi], mult, *self.encoded, buf, target, start, 0)
-                    parts.append(buf[start:])
-                eps = parts[0] if len(parts) == 1 else np.concatenate(parts)
+                coef = theta[self.fb]
+                if not np.any(coef):
+                    # no error feedback: ε = z − Ψ_p θ_p, what the recursion computes (x + 0·v = x) without it
+                    eps = design.target - x
+                else:
+                    mult = np.ascontiguousarray(coef[None, :])  # one row: the same multiplier at every sample
+                    parts = []
+                    for r, lo, hi, target in zip(
+                        design.records, design.offsets[:-1], design.offsets[1:], self.targets, strict=True
+                    ):
+                        buf = np.zeros(r.n_samples)
+                        _recurse_cached(x[lo:hi], mult, *self.encoded, buf, target, start, 0)
+                        parts.append(buf[start:])
+                    eps = parts[0] if len(parts) == 1 else np.concatenate(parts)
             kept = eps if self.keep is None else np.where(self.keep, eps, 0.0)
             v = float(kept @ kept)
         return eps, (v if np.isfinite(v) else np.inf)
@@ -475,14 +548,14 @@ def pem_fit(
     changes: list[float] = []
     converged = False
     it = 0
-    psi = _regressor_buffer(design, cols)
-    g, lags, a = _gradient_matrix(design, cols, theta, eps, keep, psi)
+    gradient = _Gradient(design, cols, keep)
+    g, lags, a, coefs = gradient(theta, eps)
     gram = _gram(g)
     if not np.all(np.isfinite(gram)) and noise.any() and theta is not quiet:
         # the error filter 1/C of the start is unstable (its energy can still be finite on a short
         # record): the quiet start has no error feedback, so its gradient is Ψ itself
         theta, eps, v = quiet, eps_q, v_q
-        g, lags, a = _gradient_matrix(design, cols, theta, eps, keep, psi)
+        g, lags, a, coefs = gradient(theta, eps)
         gram = _gram(g)
     s, r = _scaled_cholesky(gram, names)
     for it in range(1, max_iter + 1):  # noqa: B007 - reported after the loop
@@ -490,6 +563,7 @@ def pem_fit(
         delta = scipy.linalg.cho_solve((r, False), rhs, check_finite=False) / s
         rinv = scipy.linalg.solve_triangular(r, np.eye(k), check_finite=False)
         se = np.sqrt(np.einsum("ij,ij->i", rinv, rinv) * (v / dof)) / s
+        full_size = float(np.max(np.abs(delta) / np.where(se > 0, se, np.inf)))
         mu = 1.0
         accepted = False
         while mu >= 1.0 / 1024:
@@ -497,6 +571,11 @@ def pem_fit(
             e_new, v_new = errors(cand)
             if v_new <= v:
                 accepted = True
+                break
+            if full_size < step_tol:
+                # every shorter step is below the convergence test too: the estimate is converged where it is
+                # (at the minimum, rounding decides whether a step of a few hundredths of a standard error
+                # lowers the energy; halving ten times to find out cost ten error recursions)
                 break
             mu *= 0.5
         if not accepted:
@@ -511,11 +590,11 @@ def pem_fit(
             # (and covariance) of the start of the step rather than pay for another one
             converged = True
             break
-        g_new, lags_new, a_new = _gradient_matrix(design, cols, theta, eps, keep, psi)
+        g_new, lags_new, a_new, coefs_new = gradient(theta, eps)
         gram = _gram(g_new)
         if not np.all(np.isfinite(gram)):
             break  # linearised recursion unstable here (or its Gram overflows): keep the estimate, not converged
-        g, lags, a = g_new, lags_new, a_new
+        g, lags, a, coefs = g_new, lags_new, a_new, coefs_new
         s, r = _scaled_cholesky(gram, names)
     if v > divergence_limit(fitter.yy):
         raise divergence_error(it, v)
@@ -534,4 +613,5 @@ def pem_fit(
         lags=lags,
         a=a,
         keep=keep,
+        filter_coefs=coefs,
     )
