@@ -10,6 +10,11 @@ what each would have computed, so results do not depend on sharing, only the tim
 Entries are keyed by the design (held weakly: they disappear with it) and by everything the fit
 depends on (columns, residual form, iteration limits and tolerances, the start).  By default every
 ``select_structure`` call gets a fresh cache; nothing is ever stored on a :class:`~narmax.regressors.Design`.
+
+*Warm* fits — a prediction-error fit started from another one (an elimination step) — are shared the
+same way, keyed by the bits of their start: the bootstrap and the t test of one realization usually
+remove the same terms from the same shared full-model fit, so the t test finds its steps computed.
+Only the :data:`MAX_WARM` most recent warm fits per design are kept (each holds an N × k gradient).
 """
 
 from __future__ import annotations
@@ -20,7 +25,10 @@ import weakref
 from collections.abc import Hashable
 from typing import Any
 
-__all__ = ["FitCache"]
+__all__ = ["FitCache", "MAX_WARM"]
+
+MAX_WARM = 8
+"""Warm fits kept per design (least recently stored dropped first)."""
 
 
 class FitCache:
@@ -40,6 +48,7 @@ class FitCache:
 
     def __init__(self) -> None:
         self._fits: weakref.WeakKeyDictionary[Any, dict[Hashable, Any]] = weakref.WeakKeyDictionary()
+        self._warm: weakref.WeakKeyDictionary[Any, list[Hashable]] = weakref.WeakKeyDictionary()
         self._lock = threading.Lock()
         self.hits = 0
         self.misses = 0
@@ -62,7 +71,7 @@ class FitCache:
             self.hits += 1
         return copy.copy(fit)
 
-    def put(self, design: Any, key: Hashable, fit: Any) -> Any:
+    def put(self, design: Any, key: Hashable, fit: Any, *, warm: bool = False) -> Any:
         """Store ``fit`` for ``design`` under ``key``; return a shallow copy for the caller to use.
 
         Parameters
@@ -73,9 +82,17 @@ class FitCache:
             Everything else the fit depends on.
         fit : object
             The fit (callers must not modify it; they get copies).
+        warm : bool, default False
+            A warm fit: only the :data:`MAX_WARM` most recent ones per design are kept.
         """
         with self._lock:
-            self._fits.setdefault(design, {})[key] = fit
+            fits = self._fits.setdefault(design, {})
+            fits[key] = fit
+            if warm:
+                order = self._warm.setdefault(design, [])
+                order.append(key)
+                while len(order) > MAX_WARM:
+                    fits.pop(order.pop(0), None)
         return copy.copy(fit)
 
     def __len__(self) -> int:

@@ -484,7 +484,9 @@ class SubsetFitter:
 
         * A prediction-error ``start`` (the previous step of a selection) gives a warm start:
           :meth:`PemFit.pem_start` (dropped terms projected out, new ones at zero); a model with a new
-          term first finds its way on the coarse rows (below).
+          term first finds its way on the coarse rows (below).  Warm fits are shared through the
+          fitter's :class:`FitCache` too, keyed by the bits of the start (the same elimination step of
+          another method on the same design).
         * Otherwise the fit is *cold*: it starts from ``start``'s estimate when given (the ELS iterate
           that handed over), else from least squares with ``initial_errors`` or on the process terms.
           On data at least four times longer than :data:`COARSE_ROWS` the start is first refined on
@@ -517,11 +519,19 @@ class SubsetFitter:
         keep = self.pem_rows()
         theta0 = None if start is None else start.pem_start(cols)
         if theta0 is not None:
+            # a warm fit depends on its start only through the start's columns, θ and Gram factor
+            # (pem_start): the same step of another method on this design finds it computed
+            warm_key = ("pem-warm", self.residual_mode, tuple(int(c) for c in cols), iters, opts["step_tol"],
+                        tuple(int(c) for c in start.cols),
+                        hashlib.sha1(start.theta.tobytes() + np.asarray(start.r).tobytes()).digest())
+            fit = self.cache.get(self.design, warm_key)
+            if fit is not None:
+                return fit
             if set(int(c) for c in cols) - set(int(c) for c in start.cols):
                 # a new term starts at zero, possibly far from its estimate (a new noise lag moves the
                 # whole noise model): find the way on the coarse rows first
                 theta0 = self._coarse_start(cols, theta0, opts)
-            return pem_fit(self, cols, theta0, keep=keep, **opts)
+            return self.cache.put(self.design, warm_key, pem_fit(self, cols, theta0, keep=keep, **opts), warm=True)
         key = ("pem", self.residual_mode, tuple(int(c) for c in cols), iters, opts["step_tol"],
                None if start is None else (tuple(int(c) for c in start.cols), start.theta.tobytes()),
                None if initial_errors is None else hashlib.sha1(np.asarray(initial_errors).tobytes()).digest())
