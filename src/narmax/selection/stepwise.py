@@ -301,7 +301,12 @@ def stepwise_method(
     cols = list(state.model)
     if not cols:
         cols = fallback_model(fitter, sorted(forced_set), "stepwise", warn_list)
-    fit = fitter.els(cols, initial_errors=state.eps, start=state.fit, **els_kw)
+    if state.precise and cols == state.model and state.fit is not None and state.fit.estimator == "pem":
+        # the stopping decision was taken on this model's fit converged with the full options: it is the
+        # final fit (a Gauss–Newton refit from it would only confirm it)
+        fit = state.fit
+    else:
+        fit = fitter.els(cols, initial_errors=state.eps, start=state.fit, **els_kw)
     sig = t_test_significance(fit, lout, alpha)
     final_fout = state.f_out(n) if cols == state.model else np.full(len(cols), np.nan)
     sig.extra["F_out"] = final_fout
@@ -317,7 +322,7 @@ def stepwise_method(
             "n_tested": m,
             "stopped": stopped,
             "steps": n_steps,
-            "els_iterations_total": int(state.iterations + fit.iterations),
+            "els_iterations_total": int(state.iterations + (0 if fit is state.fit else fit.iterations)),
         },
     )
     result = finish_result("stepwise", fitter, fit, sig, history, info)
