@@ -44,16 +44,34 @@ def run(tasks: list[tuple[str, dict]]) -> dict[str, dict]:
 
 
 def compare(a: dict, b: dict) -> int:
-    """Number of (task, method) pairs whose terms or coefficients differ (printed)."""
-    bad = total = 0
+    """Number of (task, method) pairs whose selected terms differ (every difference printed).
+
+    Pairs with the same terms but other coefficient bits are listed with the largest relative coefficient
+    difference; the summary counts identical bits, identical terms and identical outcomes.
+    """
+    bad = total = same_bits = same_outcome = 0
     for key, methods in b.items():
         for m, r in methods.items():
             total += 1
             other = a.get(key, {}).get(m)
-            if other is None or other["terms"] != r["terms"] or other["coefficients"] != r["coefficients"]:
+            if other is None:
                 bad += 1
-                print(f"DIFF {key} {m}")
-    print(f"{total - bad} of {total} (realization, method) results identical bit for bit")
+                print(f"MISSING {key} {m}")
+                continue
+            same_outcome += other["outcome"] == r["outcome"]
+            if other["terms"] != r["terms"]:
+                bad += 1
+                gone = sorted(set(other["terms"]) - set(r["terms"]))
+                new = sorted(set(r["terms"]) - set(other["terms"]))
+                print(f"TERMS {key} {m}: {other['outcome']} -> {r['outcome']}; dropped {gone}, added {new}")
+            elif other["coefficients"] != r["coefficients"]:
+                x, y = np.asarray(other["coefficients"], float), np.asarray(r["coefficients"], float)
+                rel = float(np.max(np.abs(x - y) / np.maximum(np.abs(x), 1e-300))) if x.size else 0.0
+                print(f"COEF  {key} {m}: same terms, coefficients differ (max relative {rel:.1e})")
+            else:
+                same_bits += 1
+    print(f"{same_bits} of {total} (realization, method) results identical bit for bit, "
+          f"{total - bad} with identical terms, {same_outcome} with the same outcome")
     return bad
 
 

@@ -42,7 +42,7 @@ from .fits import SubModelFit
 from .lstsq import unscaled_covariance
 from .results import PEMResult
 
-__all__ = ["PemFit", "pem_fit", "burn_in_mask", "PEM_STEP_TOL", "PEM_MAX_ITER", "BURN_IN_DECAY"]
+__all__ = ["PemFit", "pem_fit", "burn_in_mask", "PEM_STEP_TOL", "PEM_MAX_ITER", "BURN_IN_DECAY", "EXTRAPOLATION_MAX"]
 
 
 PEM_STEP_TOL = 0.05
@@ -485,6 +485,36 @@ def burn_in_mask(design: Design, cols: np.ndarray, theta: np.ndarray) -> np.ndar
     return keep
 
 
+EXTRAPOLATION_MAX = 4.0
+"""Largest factor by which :func:`pem_fit` (``extrapolate=True``) lengthens a Gauss–Newton step (and 1/3 the
+smallest by which it shortens one)."""
+
+
+def _relaxation(used: float, z: np.ndarray, prev: np.ndarray | None, current: float) -> float:
+    """The step factor for the next Gauss–Newton step from two successive steps (``extrapolate=True``).
+
+    Near the fixed point the error of a linearly converging iteration shrinks by a factor r per plain step
+    along its slowest direction, and the steps with it.  Steps taken with a factor f shrink by
+    ρ = 1 − f(1 − r); the factor 1/(1 − r) = f/(1 − ρ) removes that direction in one step.  ρ is read off two
+    successive (nearly parallel or antiparallel) Gauss–Newton directions ``prev`` and ``z`` (standard-error
+    units), ``used`` being the factor the step along ``prev`` was taken with.  A step that shrank more than
+    five-fold keeps the ``current`` factor; directions that do not line up reset it to 1.
+    """
+    if prev is None:
+        return 1.0
+    pp = float(prev @ prev)
+    zz = float(z @ z)
+    if not (pp > 0 and zz > 0):
+        return 1.0
+    if zz < 0.04 * pp:
+        return current
+    zp = float(z @ prev)
+    rho = zp / pp
+    if abs(zp) / np.sqrt(pp * zz) < 0.9 or not -3.0 < rho < 0.95:
+        return 1.0
+    return float(min(max(used / (1.0 - rho), 1.0 / 3.0), EXTRAPOLATION_MAX))
+
+
 def pem_fit(
     fitter: Any,
     cols,
@@ -493,6 +523,7 @@ def pem_fit(
     max_iter: int = PEM_MAX_ITER,
     step_tol: float = PEM_STEP_TOL,
     keep: np.ndarray | None = None,
+    extrapolate: bool = False,
 ) -> PemFit:
     """Prediction-error estimate of the sub-model ``cols`` by damped Gauss–Newton from ``theta0``.
 
@@ -519,6 +550,15 @@ def pem_fit(
     keep : ndarray of bool, optional
         Rows in the criterion (default all); the others are a start-up burn-in
         (:func:`burn_in_mask`): their prediction error and gradient rows are zero.
+    extrapolate : bool, default False
+        Scale the steps of a linearly converging run (:func:`_relaxation`): when two successive
+        Gauss–Newton directions line up and the second is ρ times the first, the next step is taken with
+        the factor that sums the geometric series of the remaining steps (between 1/3 and
+        :data:`EXTRAPOLATION_MAX`; kept only if it lowers the energy, else the plain step-halving).  With
+        the pseudo-linear treatment of bases of e the Gauss–Newton matrix is not the exact Hessian, and on
+        a misspecified model the steps overshoot: measured on intermediate stepwise models of the
+        aeroelastic system, successive steps alternate in sign and shrink only by 0.9 (up to 28 steps to
+        a 0.5-standard-error test).  The scaled steps reach the same fixed point in fewer passes.
 
     Returns
     -------
@@ -558,15 +598,29 @@ def pem_fit(
         g, lags, a, coefs = gradient(theta, eps)
         gram = _gram(g)
     s, r = _scaled_cholesky(gram, names)
+    # extrapolation: the last Gauss–Newton direction (standard errors), the factor it was taken with, the next factor
+    prev_z: np.ndarray | None = None
+    used = relax = 1.0
     for it in range(1, max_iter + 1):  # noqa: B007 - reported after the loop
         rhs = (g.T @ eps) / s
         delta = scipy.linalg.cho_solve((r, False), rhs, check_finite=False) / s
         rinv = scipy.linalg.solve_triangular(r, np.eye(k), check_finite=False)
         se = np.sqrt(np.einsum("ij,ij->i", rinv, rinv) * (v / dof)) / s
-        full_size = float(np.max(np.abs(delta) / np.where(se > 0, se, np.inf)))
+        z = delta / np.where(se > 0, se, np.inf)
+        full_size = float(np.max(np.abs(z)))
         mu = 1.0
         accepted = False
-        while mu >= 1.0 / 1024:
+        if extrapolate:
+            relax = _relaxation(used, z, prev_z, relax)
+        factor = relax if extrapolate and full_size >= step_tol else 1.0
+        if factor != 1.0:
+            cand = theta + factor * delta
+            e_new, v_new = errors(cand)
+            if v_new <= v:
+                accepted, mu = True, factor
+            else:
+                relax = 1.0
+        while not accepted and mu >= 1.0 / 1024:
             cand = theta + mu * delta
             e_new, v_new = errors(cand)
             if v_new <= v:
@@ -584,6 +638,7 @@ def pem_fit(
             break
         size = float(np.max(np.abs(mu * delta) / np.where(se > 0, se, np.inf)))
         changes.append(size)
+        prev_z, used = z, mu
         theta, eps, v = cand, e_new, v_new
         if size < step_tol:
             # a step of under step_tol standard errors changes Ψ̃ by as little: keep the gradient

@@ -374,6 +374,7 @@ class SubsetFitter:
         tol: float = 1e-6,
         warn: bool = True,
         pem_step_tol: float | None = None,
+        pem_extrapolate: bool = False,
     ) -> SubModelFit:
         """Estimate the sub-model ``cols`` with the fitter's estimator (least squares without noise terms).
 
@@ -401,6 +402,9 @@ class SubsetFitter:
         pem_step_tol : float, optional
             Convergence test of a prediction-error fit, in standard errors per step (default
             :data:`~narmax.estimation.pem.PEM_STEP_TOL`; larger for screening fits).
+        pem_extrapolate : bool, default False
+            A prediction-error fit extrapolates linearly converging steps (screening fits;
+            :func:`~narmax.estimation.pem.pem_fit`).
 
         Returns
         -------
@@ -417,20 +421,29 @@ class SubsetFitter:
                 fit = self.ls(cols, fit.residuals, extra)  # same θ; noise candidates from its residuals
             return fit
         if self.use_pem:
-            return self.prediction_error(cols, start, initial_errors, max_iter, pem_step_tol)
+            return self.prediction_error(cols, start, initial_errors, max_iter, pem_step_tol, pem_extrapolate)
         if self.estimator == "auto" and start is None and initial_errors is None and not extra:
             # a cold "auto" fit is the same computation in every fitter of this design: share it
-            key = ("auto", self.residual_mode, tuple(int(c) for c in cols), max_iter, tol, pem_step_tol)
+            key = ("auto", self.residual_mode, tuple(int(c) for c in cols), max_iter, tol, pem_step_tol,
+                   pem_extrapolate)
             fit = self.cache.get(self.design, key)
             if fit is None:
                 fit = self.cache.put(
-                    self.design, key, self._els_iterations(cols, None, None, extra, max_iter, tol, warn, pem_step_tol)
+                    self.design,
+                    key,
+                    self._els_iterations(
+                        cols, None, None, extra, max_iter, tol, warn, pem_step_tol, pem_extrapolate
+                    ),
                 )
             self.use_pem = self.use_pem or fit.estimator == "pem"
             return fit
-        return self._els_iterations(cols, start, initial_errors, extra, max_iter, tol, warn, pem_step_tol)
+        return self._els_iterations(
+            cols, start, initial_errors, extra, max_iter, tol, warn, pem_step_tol, pem_extrapolate
+        )
 
-    def _els_iterations(self, cols, start, initial_errors, extra, max_iter, tol, warn, pem_step_tol) -> SubModelFit:
+    def _els_iterations(
+        self, cols, start, initial_errors, extra, max_iter, tol, warn, pem_step_tol, pem_extrapolate=False
+    ) -> SubModelFit:
         """The ELS loop of :meth:`els`, handed over to prediction error by the switch rule."""
         noise = self.noise_mask[cols]
         first = None
@@ -461,7 +474,7 @@ class SubsetFitter:
         fit = run.fit
         if hands_over(self.estimator, run):
             self.use_pem = True
-            return self.prediction_error(cols, fit, None, max_iter, pem_step_tol)
+            return self.prediction_error(cols, fit, None, max_iter, pem_step_tol, pem_extrapolate)
         if not run.converged and warn:
             it = run.iterations
             warn_not_converged(it if it < max_iter else None, max_iter, run.changes, tol, stacklevel=3)
@@ -479,6 +492,7 @@ class SubsetFitter:
         initial_errors: np.ndarray | None = None,
         max_iter: int = 50,
         step_tol: float | None = None,
+        extrapolate: bool = False,
     ) -> PemFit:
         """Prediction-error fit of ``cols``, started from ``start`` (its θ on the common columns).
 
@@ -508,6 +522,8 @@ class SubsetFitter:
         step_tol : float, optional
             Convergence test in standard errors per step (default
             :data:`~narmax.estimation.pem.PEM_STEP_TOL`).
+        extrapolate : bool, default False
+            Extrapolate linearly converging Gauss–Newton steps (:func:`~narmax.estimation.pem.pem_fit`).
 
         Returns
         -------
@@ -516,13 +532,15 @@ class SubsetFitter:
         cols = np.asarray(cols, dtype=int)
         iters = min(max_iter, PEM_MAX_ITER)
         opts = {"max_iter": iters, "step_tol": PEM_STEP_TOL if step_tol is None else float(step_tol)}
+        if extrapolate:
+            opts["extrapolate"] = True
         keep = self.pem_rows()
         theta0 = None if start is None else start.pem_start(cols)
         if theta0 is not None:
             # a warm fit depends on its start only through the start's columns, θ and Gram factor
             # (pem_start): the same step of another method on this design finds it computed
             warm_key = ("pem-warm", self.residual_mode, tuple(int(c) for c in cols), iters, opts["step_tol"],
-                        tuple(int(c) for c in start.cols),
+                        extrapolate, tuple(int(c) for c in start.cols),
                         hashlib.sha1(start.theta.tobytes() + np.asarray(start.r).tobytes()).digest())
             fit = self.cache.get(self.design, warm_key)
             if fit is not None:
@@ -532,7 +550,7 @@ class SubsetFitter:
                 # whole noise model): find the way on the coarse rows first
                 theta0 = self._coarse_start(cols, theta0, opts)
             return self.cache.put(self.design, warm_key, pem_fit(self, cols, theta0, keep=keep, **opts), warm=True)
-        key = ("pem", self.residual_mode, tuple(int(c) for c in cols), iters, opts["step_tol"],
+        key = ("pem", self.residual_mode, tuple(int(c) for c in cols), iters, opts["step_tol"], extrapolate,
                None if start is None else (tuple(int(c) for c in start.cols), start.theta.tobytes()),
                None if initial_errors is None else hashlib.sha1(np.asarray(initial_errors).tobytes()).digest())
         fit = self.cache.get(self.design, key)

@@ -129,7 +129,9 @@ class _State:
         else:
             # a prediction-error fit is not capped (two Gauss–Newton steps can leave it tens of SE
             # off) but converged to a screening tolerance in standard errors
-            opts = dict(self.full, pem_step_tol=LOOSE_PEM_STEP_TOL) if self.fitter.use_pem else self.loose
+            # with the steps of a linearly converging Gauss–Newton run extrapolated (fewer passes, same fixed point)
+            opts = (dict(self.full, pem_step_tol=LOOSE_PEM_STEP_TOL, pem_extrapolate=True) if self.fitter.use_pem
+                    else self.loose)
             fit = self.fitter.els(self.model, initial_errors=self.eps, start=start, extra=others, **opts)
             self.iterations += fit.iterations
         self.fit = fit
