@@ -14,9 +14,18 @@ Memory
     that only imported narmax.  The engine also records each worker's peak RSS in every realization's timing,
     and the subset run reports the maximum.
 
+Baseline
+    ``--baseline-ref REF`` first runs the same subset under the code of git revision ``REF``
+    (``benchmarks/_baseline.py``: its ``src/`` exported to a temporary directory, this script re-run with it on
+    ``PYTHONPATH``) and then prints the per-N task times and the extrapolations of both side by side, with the
+    load average of each run — the baseline measured in the same session, on the same shared machine.  With
+    ``--n`` / ``--snr-db`` the subset is limited to those cells (e.g. ``--n 80000`` for the per-realization
+    time at the longest records).
+
 Usage::
 
     .venv/bin/python benchmarks/bench_montecarlo.py --runs 1 --jobs 2 --json bench.json [--store /tmp/s.db]
+    .venv/bin/python benchmarks/bench_montecarlo.py --runs 1 --jobs 1 --skip-memory --baseline-ref 026cebf
 
 A ``--store`` can be the store of the real study (same seed and methods): the realizations computed here are
 then reused by it (the number of runs is not part of a store's identity).
@@ -78,8 +87,17 @@ def main() -> None:
     ap.add_argument("--store", default=None, help="Result store (e.g. the real study's, to reuse the work).")
     ap.add_argument("--json", default=None, help="Write the measurements here.")
     ap.add_argument("--skip-memory", action="store_true")
+    ap.add_argument("--n", default=None, help="Only these data lengths (comma list); default the protocol's.")
+    ap.add_argument("--snr-db", default=None, help="Only these SNRs (comma list); default the protocol's.")
+    ap.add_argument("--baseline-ref", default=None, help="git revision measured first, as the baseline.")
     args = ap.parse_args()
     methods = args.methods.split(",")
+    baseline = None
+    if args.baseline_ref:
+        from _baseline import run_baseline, strip_option
+
+        argv = strip_option(strip_option(strip_option(sys.argv[1:], "--baseline-ref"), "--json"), "--store")
+        baseline = run_baseline(args.baseline_ref, __file__, argv)
 
     report: dict[str, Any] = {"machine": {"cpus": os.cpu_count(), "load_avg_start": os.getloadavg()}}
     if not args.skip_memory:
@@ -91,8 +109,13 @@ def main() -> None:
             f"{probe['task_s']:.1f} s"
         )
 
-    full = MonteCarloConfig(methods=methods)
-    subset = MonteCarloConfig(methods=methods, runs=args.runs)
+    grid: dict[str, Any] = {}
+    if args.n:
+        grid["n"] = [int(v) for v in args.n.split(",")]
+    if args.snr_db:
+        grid["snr_db"] = [float(v) for v in args.snr_db.split(",")]
+    full = MonteCarloConfig(methods=methods, **grid)
+    subset = MonteCarloConfig(methods=methods, runs=args.runs, **grid)
     t0 = time.perf_counter()
     summary = run_montecarlo(subset, jobs=args.jobs, scheduler=args.scheduler, store_path=args.store, progress=True)
     wall = time.perf_counter() - t0
@@ -139,6 +162,34 @@ def main() -> None:
     else:
         print(f"(only {ran} of {subset.n_tasks} realizations were computed now - the rest came from the store; "
               "no extrapolation)")
+    protocol = MonteCarloConfig(methods=methods)
+    per_cell = {int(n): t for n, t in timing["per_n"].items()}
+    # the full protocol from the per-N task times: every N has len(SNR) x runs realizations
+    if all(n in per_cell for n in protocol.n):
+        count = len(protocol.snr_db) * protocol.runs
+        cpu_total = sum(per_cell[n]["mean_cpu_s"] * count for n in protocol.n)
+        report["protocol_from_per_n"] = {"cpu_s": cpu_total, "two_workers_min": cpu_total / 2 / 60}
+        print(f"full protocol from the per-N mean task CPU times: {cpu_total:.0f} s CPU, "
+              f"{cpu_total / 2 / 60:.1f} min on 2 workers with a core each")
+    if baseline is not None:
+        report["baseline_ref"] = args.baseline_ref
+        report["baseline"] = baseline
+        print(f"\nagainst the baseline {args.baseline_ref} measured just before "
+              f"(load {baseline['machine']['load_avg_start']} -> {baseline['machine']['load_avg_end']}; "
+              f"now {report['machine']['load_avg_start']} -> {report['machine']['load_avg_end']}):")
+        print(f"{'N':>7s} {'CPU/task base':>14s} {'CPU/task now':>13s} {'speed-up':>9s}  "
+              + "  ".join(f"{m} base/now" for m in methods))
+        for n, t in timing["per_n"].items():
+            b = baseline["subset"]["per_n"].get(str(n)) or baseline["subset"]["per_n"].get(n)
+            if b is None:
+                continue
+            per_m = "  ".join(f"{b[f'mean_{m}_s']:.2f}/{t[f'mean_{m}_s']:.2f}" for m in methods)
+            print(f"{int(n):7d} {b['mean_cpu_s']:14.2f} {t['mean_cpu_s']:13.2f} "
+                  f"{b['mean_cpu_s'] / t['mean_cpu_s']:8.2f}x  {per_m}")
+        bp = baseline.get("protocol_from_per_n")
+        if bp and "protocol_from_per_n" in report:
+            print(f"full protocol (2 workers, CPU-bound): {bp['two_workers_min']:.1f} min baseline, "
+                  f"{report['protocol_from_per_n']['two_workers_min']:.1f} min now")
     if args.json:
         with open(args.json, "w", encoding="utf-8") as f:
             json.dump(report, f, indent=2)

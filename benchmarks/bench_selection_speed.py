@@ -10,11 +10,19 @@ algorithm (same decisions, same resampling indices): every elimination step re-r
 ``extended_least_squares`` (which rebuilds Ψ and refactorises it at every iteration) to full
 tolerance, and the B replicates are B separate ``numpy.linalg.lstsq`` solves.
 
+``--system aeroelastic --snr-db 10`` times the paper's system instead (prediction-error estimation; issue 15:
+bootstrap detection ≤ 0.5 s).  ``--baseline-ref REF`` first runs the same measurement under the code of git
+revision ``REF`` (``benchmarks/_baseline.py``) and prints both side by side — wall and CPU time
+(``time.process_time``) of every method and the load average — so a speed-up is always measured against its
+baseline in the same run, on the same (shared) machine.
+
 Usage::
 
     .venv/bin/python benchmarks/bench_selection_speed.py             # + straightforward bootstrap
     .venv/bin/python benchmarks/bench_selection_speed.py --no-naive  # skip the (slow) straightforward run
     .venv/bin/python benchmarks/bench_selection_speed.py --repeat 5 --json speed.json
+    .venv/bin/python benchmarks/bench_selection_speed.py --system aeroelastic --snr-db 10 --no-naive \
+        --baseline-ref 026cebf
 """
 
 from __future__ import annotations
@@ -23,6 +31,7 @@ import argparse
 import json
 import os
 import platform
+import sys
 import time
 import warnings
 
@@ -123,17 +132,18 @@ def naive_bootstrap(
         removed_any = True
 
 
-def time_method(design: Design, method: str, repeat: int) -> tuple[float, list[float], object]:
-    """Best-of-``repeat`` wall time of ``select_structure`` (seconds)."""
-    times = []
+def time_method(design: Design, method: str, repeat: int) -> tuple[float, list[float], object, list[float]]:
+    """Best-of-``repeat`` wall time of ``select_structure`` (seconds), the wall and CPU times of every run."""
+    times, cpu = [], []
     res = None
     for _ in range(repeat):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             res = select_structure(design, method, n_bootstrap=100, seed=0)
             times.append(time.perf_counter() - t0)
-    return min(times), times, res
+            cpu.append(time.process_time() - c0)
+    return min(times), times, res, cpu
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -144,9 +154,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-naive", action="store_true", help="skip the straightforward implementation")
     ap.add_argument("--json", default=None)
+    ap.add_argument("--system", default="additive-tanh", help="known system (e.g. aeroelastic)")
+    ap.add_argument("--snr-db", type=float, default=None, help="SNR (default: the system's stated noise)")
+    ap.add_argument("--baseline-ref", default=None, help="git revision to measure first, as the baseline")
     args = ap.parse_args(argv)
+    baseline = None
+    if args.baseline_ref:
+        from _baseline import run_baseline, strip_option
 
-    system = get_system("additive-tanh").simulate(args.n, None, args.seed)
+        raw = list(sys.argv[1:] if argv is None else argv)
+        raw = strip_option(strip_option(raw, "--baseline-ref"), "--json")
+        baseline = run_baseline(args.baseline_ref, __file__, raw)
+    load_start = os.getloadavg()
+
+    system = get_system(args.system).simulate(args.n, args.snr_db, args.seed)
     cands = parse_spec(system.candidates)
     t0 = time.perf_counter()
     design = Design(cands.terms, system.record)
@@ -163,16 +184,19 @@ def main(argv: list[str] | None = None) -> int:
         f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'default')}"
     )
     print(
-        f"data: additive-tanh, N = {args.n}, {design.p} candidates ({system.candidates}), {design.n_rows} rows; "
+        f"data: {args.system} (SNR {args.snr_db}), N = {args.n}, {design.p} candidates ({system.candidates}), {design.n_rows} rows; "
         f"building the design: {t_design:.3f} s (not included below)"
     )
     rows = {}
     for method in ("bootstrap", "ttest", "stepwise", "frols"):
-        best, times, res = time_method(design, method, args.repeat)
+        best, times, res, cpu = time_method(design, method, args.repeat)
         sel = {design.term_names[i] for i in res.selected}
         rows[method] = {
             "best_s": best,
             "times_s": times,
+            "cpu_s": cpu,
+            "best_cpu_s": min(cpu),
+            "terms": sorted(sel),
             "exact": sel == truth,
             "n_terms": len(sel),
             "steps": len(res.history),
@@ -181,7 +205,7 @@ def main(argv: list[str] | None = None) -> int:
         goal = GOALS.get(method)
         ok = "" if goal is None else f"  goal <= {goal:.1f} s: {'met' if best <= goal else 'MISSED'}"
         print(
-            f"{method:10s} {best:7.3f} s  (runs {', '.join(f'{t:.3f}' for t in times)})  "
+            f"{method:10s} {best:7.3f} s  (runs {', '.join(f'{t:.3f}' for t in times)}; CPU best {min(cpu):.3f} s)  "
             f"exact={sel == truth} terms={len(sel)} steps={len(res.history)}{ok}"
         )
     if not args.no_naive:
@@ -195,9 +219,25 @@ def main(argv: list[str] | None = None) -> int:
             f"straightforward bootstrap: {t_naive:.1f} s ({calls} least-squares solves), same terms: {same}; "
             f"speed-up {ratio:.0f}x"
         )
+    load = {"start": load_start, "end": os.getloadavg()}
+    print(f"load average (1, 5, 15 min): {load['start']} at the start, {load['end']} at the end")
+    if baseline is not None:
+        print(f"\nagainst the baseline {args.baseline_ref} measured just before (best of {args.repeat}; "
+              f"baseline load {baseline.get('load', {}).get('start')}):")
+        print(f"{'method':10s} {'wall base':>10s} {'wall now':>9s} {'CPU base':>9s} {'CPU now':>8s} "
+              f"{'speed-up CPU':>13s}  same terms")
+        for method, now in rows.items():
+            base = baseline["methods"].get(method)
+            if base is None or "best_s" not in now:
+                continue
+            bc = base.get("best_cpu_s", float("nan"))
+            print(f"{method:10s} {base['best_s']:10.3f} {now['best_s']:9.3f} {bc:9.3f} {now['best_cpu_s']:8.3f} "
+                  f"{bc / now['best_cpu_s']:12.2f}x  {base.get('terms') == now['terms'] if 'terms' in base else '?'}")
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump({"n": args.n, "design_s": t_design, "methods": rows}, fh, indent=1)
+            json.dump({"n": args.n, "system": args.system, "snr_db": args.snr_db, "design_s": t_design,
+                       "methods": rows, "load": load, "baseline_ref": args.baseline_ref, "baseline": baseline},
+                      fh, indent=1)
     return 0
 
 

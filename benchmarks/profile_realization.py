@@ -21,11 +21,13 @@ import time
 STAGES: list[tuple[str, tuple[str, ...], tuple[str, ...]]] = [
     ("simulation of the record", ("systems/aeroelastic/",), ()),
     ("prediction errors and free runs (recursions)", ("recursion.py",), ()),
-    ("prediction errors and free runs (recursions)", ("estimation/pem.py",), ("__call__",)),  # _ErrorRecursion
+    ("prediction errors and free runs (recursions)", ("estimation/pem.py",), ("__call__", "_process_part")),
     ("regressor matrix Ψ and noise columns", ("regressors.py", "candidates.py", "terms.py"), ()),
     ("prediction-error gradient: filter passes", ("estimation/pem.py", "estimation/error_filter.py"),
      ("ar_filter", "filtered", "filter_coefficients", "lag_coefficients", "prediction_errors",
-      "_gradient_matrix", "_fill_noise_columns", "_regressor_buffer")),
+      "_gradient_matrix", "_fill_noise_columns", "_regressor_buffer", "_filtered_columns", "constant_filter",
+      "_apply_transform", "filter_columns")),
+    ("prediction-error gradient: filter passes", ("estimation/error_filter.py",), ("__call__",)),  # FilteredColumns
     ("Gram products and factorisations", (), ("_gram", "cholesky", "solve_triangular", "cho_solve", "qr", "safecall",
                                               "lstsq", "eigh", "_scaled_cholesky", "_solve", "inv", "pinv")),
     ("bootstrap products", ("bootstrap_kernel.py",), ()),
