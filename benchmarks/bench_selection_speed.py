@@ -184,7 +184,8 @@ def main(argv: list[str] | None = None) -> int:
         f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'default')}"
     )
     print(
-        f"data: {args.system} (SNR {args.snr_db}), N = {args.n}, {design.p} candidates ({system.candidates}), {design.n_rows} rows; "
+        f"data: {args.system} (SNR {args.snr_db}), N = {args.n}, {design.p} candidates ({system.candidates}), "
+        f"{design.n_rows} rows; "
         f"building the design: {t_design:.3f} s (not included below)"
     )
     rows = {}
