@@ -239,3 +239,74 @@ def test_a_gradient_whose_gram_overflows_is_not_finite():
     assert np.all(np.isfinite(_gram(np.ones((5, 2)))))
     assert not np.all(np.isfinite(_gram(np.full((5, 2), 1e200))))  # finite entries, GᵀG overflows
     assert not np.all(np.isfinite(_gram(np.array([[np.inf, 1.0], [0.0, 1.0]]))))
+
+
+def test_fused_gradient_pass_gives_the_bits_of_the_general_path(aero):
+    """FilteredColumns (one compiled pass) equals Ψ built, filtered and zeroed step by step — also over records."""
+    from narmax.estimation.pem import _Gradient
+
+    design, _, _ = aero
+    two = Design(design.terms, [design.records[0].slice(0, 9000), design.records[0].slice(9000, 20000)])
+    rng = np.random.default_rng(4)
+    for d in (design, two):
+        keep = SubsetFitter(d, estimator="pem").pem_rows()
+        for _ in range(4):
+            cols = np.sort(rng.choice(d.p, size=int(rng.integers(3, d.p + 1)), replace=False))
+            theta = 0.1 * rng.standard_normal(cols.size)
+            eps = rng.standard_normal(d.n_rows)
+            grad = _Gradient(d, cols, keep)
+            assert grad.plan.ok
+            g_fast, lags, a, coefs = grad(theta, eps)
+            g_ref, lags_ref, a_ref = _gradient_matrix(d, cols, theta, eps, keep)
+            np.testing.assert_array_equal(g_fast, g_ref)
+            np.testing.assert_array_equal(lags, lags_ref)
+            assert a is None and coefs is not None
+            np.testing.assert_array_equal(np.repeat(coefs[:, None], d.n_rows, axis=1), a_ref)
+
+
+def test_cached_transform_recursion_gives_the_bits_of_the_plain_kernel(aero):
+    from narmax.recursion import _cached_encoding, _compile_feedback, _recurse, _recurse_cached
+
+    design, _, _ = aero
+    rec = design.records[0]
+    fb = [list(t.factors) for t in design.terms if t.is_noise]
+    enc = _compile_feedback(fb)
+    rng = np.random.default_rng(2)
+    n, start = rec.n_samples, design.max_lag
+    x = rng.standard_normal(n - start)
+    mult = 0.05 * rng.standard_normal((n - start, len(fb)))
+    b0, b1 = np.zeros(n), np.zeros(n)
+    p0 = _recurse(x, mult, *enc, b0, rec.z, start, 0)
+    p1 = _recurse_cached(x, mult, *_cached_encoding(enc), b1, rec.z, start, 0)
+    np.testing.assert_array_equal(b0, b1)
+    np.testing.assert_array_equal(p0[start:], p1[start:])
+
+
+def test_a_shared_cache_also_shares_the_warm_elimination_steps(aero):
+    design, _, _ = aero
+    cache = FitCache()
+    select_structure(design, method="bootstrap", estimator="pem", correction="none", seed=1, cache=cache)
+    hits = cache.hits
+    after = select_structure(design, method="ttest", estimator="pem", correction="none", cache=cache)
+    alone = select_structure(Design(design.terms, design.records), method="ttest", estimator="pem", correction="none")
+    assert cache.hits >= hits + 2  # the cold fit and at least one elimination step
+    np.testing.assert_array_equal(after.selected, alone.selected)
+    np.testing.assert_array_equal(after.fit.theta, alone.fit.theta)
+
+
+def test_extrapolated_gauss_newton_reaches_the_same_estimate(aero):
+    """On a misspecified model (an intermediate stepwise model) Gauss-Newton converges linearly; the scaled
+    steps reach the same estimate in fewer steps."""
+    design, _, _ = aero
+    names = design.term_names
+    sub = ["z(n-1)", "z(n-2)", "z(n-3)", "u(n-1)", "u(n-2)", "e(n-1)", "e(n-2)", "tanh[e(n-1)]"]
+    cols = np.array(sorted(names.index(t) for t in sub))
+    fitter = SubsetFitter(design, estimator="pem")
+    keep = fitter.pem_rows()
+    start = fitter.ls(cols[~design.noise_mask[cols]]).theta_on(cols)
+    plain = pem_fit(fitter, cols, start, keep=keep)
+    fast = pem_fit(fitter, cols, start, keep=keep, extrapolate=True)
+    assert plain.converged and fast.converged
+    assert plain.iterations >= 10  # the slow case this exists for
+    assert fast.iterations < plain.iterations
+    assert np.max(np.abs(fast.theta - plain.theta) / plain.std_errors()) < 0.1
