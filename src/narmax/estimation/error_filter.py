@@ -379,21 +379,38 @@ class FilteredColumns:
         # padded index of row i of record r: pad_off[r] + max_lag + (i − offsets[r])
         self.pad_base = (self.pad_off[:-1] + design.max_lag - self.offsets[:-1]).astype(np.int64)
 
+    def _transformed(self, eps: np.ndarray | None) -> np.ndarray:
+        """Every transform of the errors over the padded signal (one row per transform)."""
+        if not self.transforms:
+            return np.zeros((0, 1))
+        padded = np.zeros(int(self.pad_off[-1]))
+        if eps is not None:
+            for lo, hi, base in zip(self.offsets[:-1], self.offsets[1:], self.pad_base, strict=True):
+                padded[base + lo : base + hi] = eps[lo:hi]
+        tvals = np.empty((len(self.transforms), padded.size))
+        for t, key in enumerate(self.transforms):
+            tvals[t] = _apply_transform(key, padded)
+        return tvals
+
+    def columns(self, eps: np.ndarray | None, out: np.ndarray) -> np.ndarray:
+        """The unfiltered columns (all noise columns: ``design.matrix(eps, cols)``'s values) written into ``out``."""
+        tvals = self._transformed(eps)
+        for j in range(self.cols.size):
+            t = int(self.tid[j])
+            for lo, hi, base in zip(self.offsets[:-1], self.offsets[1:], self.pad_base, strict=True):
+                if t < 0:
+                    out[lo:hi, j] = self.design._fixed[lo:hi, self.src[j]]
+                else:
+                    a = base + lo - int(self.tlag[j])
+                    out[lo:hi, j] = tvals[t, a : a + (hi - lo)]
+        return out
+
     def __call__(
         self, eps: np.ndarray | None, lags: np.ndarray, coefs: np.ndarray, zero_rows: np.ndarray
     ) -> np.ndarray:
         """The filtered columns (n_rows × k, C order) for errors ``eps`` (None: zero errors)."""
         design = self.design
-        if self.transforms:
-            padded = np.zeros(int(self.pad_off[-1]))
-            if eps is not None:
-                for lo, hi, base in zip(self.offsets[:-1], self.offsets[1:], self.pad_base, strict=True):
-                    padded[base + lo : base + hi] = eps[lo:hi]
-            tvals = np.empty((len(self.transforms), padded.size))
-            for t, key in enumerate(self.transforms):
-                tvals[t] = _apply_transform(key, padded)
-        else:
-            tvals = np.zeros((0, 1))
+        tvals = self._transformed(eps)
         with np.errstate(all="ignore"):
             return _filtered_columns(
                 design._fixed, self.src, tvals, self.tid, self.tlag, np.asarray(lags, dtype=np.int64),

@@ -42,6 +42,7 @@ from ..parallel import row_chunks, thread_map
 from ..recursion import design_prediction_errors
 from ..regressors import Design, _term_column, record_signals
 from .cache import FitCache
+from .error_filter import FilteredColumns
 from .els_loop import divergence_limit, els_loop, warn_not_converged
 from .fits import SubModelFit, SubsetFit
 from .lstsq import check_full_rank, equilibrated_qr, numerical_rank
@@ -168,6 +169,9 @@ class SubsetFitter:
         if caches is None:  # pragma: no cover - other Design implementations
             out[:] = design.matrix(eps, cols)
             return out
+        plan = FilteredColumns(design, cols)
+        if plan.ok:  # each transform of the errors once over the whole signal, then sliced per lag (same bits)
+            return plan.columns(eps, out)
         padded = design.pad_errors(eps)
         for r, e_full, lo, hi, base in zip(
             design.records, padded, design.offsets[:-1], design.offsets[1:], caches, strict=True
