@@ -42,8 +42,8 @@ from ..parallel import row_chunks, thread_map
 from ..recursion import design_prediction_errors
 from ..regressors import Design, _term_column, record_signals
 from .cache import FitCache
-from .error_filter import FilteredColumns
 from .els_loop import divergence_limit, els_loop, warn_not_converged
+from .error_filter import FilteredColumns
 from .fits import SubModelFit, SubsetFit
 from .lstsq import check_full_rank, equilibrated_qr, numerical_rank
 from .pem import PEM_MAX_ITER, PEM_STEP_TOL, PemFit, burn_in_mask, pem_fit
