@@ -5,6 +5,11 @@ kernels, then again under cProfile with one BLAS thread, and prints the wall tim
 stage (own time of the functions of each stage, summed) and the top functions by own time.  Stages are
 assigned by function name, so the table shows which parts of the code the remaining distance is in.
 
+The profiler's clock is the process CPU time (``time.process_time``, all threads), so the table does not
+depend on what else runs on a shared machine; the CPU time of the worker threads (bootstrap products, row
+blocks of the noise-column compressions) shows up in the "waiting on worker threads" row, the main thread
+waiting for them.  ``--wall`` profiles with the wall clock instead.
+
 Usage::
 
     .venv/bin/python benchmarks/profile_realization.py [--n 80000] [--snr-db 10] [--top 25]
@@ -14,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import cProfile
+import os
 import pstats
 import time
 
@@ -26,7 +32,7 @@ STAGES: list[tuple[str, tuple[str, ...], tuple[str, ...]]] = [
     ("prediction-error gradient: filter passes", ("estimation/pem.py", "estimation/error_filter.py"),
      ("ar_filter", "filtered", "filter_coefficients", "lag_coefficients", "prediction_errors",
       "_gradient_matrix", "_fill_noise_columns", "_regressor_buffer", "_filtered_columns", "constant_filter",
-      "_apply_transform", "filter_columns")),
+      "_apply_transform", "filter_columns", "_transformed", "columns")),
     ("prediction-error gradient: filter passes", ("estimation/error_filter.py",), ("__call__",)),  # FilteredColumns
     ("Gram products and factorisations", (), ("_gram", "cholesky", "solve_triangular", "cho_solve", "qr", "safecall",
                                               "lstsq", "eigh", "_scaled_cholesky", "_solve", "inv", "pinv")),
@@ -57,12 +63,12 @@ def floors(n: int, k: int = 27, b: int = 100) -> None:
     def best(f, repeat: int = 5) -> float:
         out = []
         for _ in range(repeat):
-            t = time.perf_counter()
+            t = time.process_time()
             f()
-            out.append(time.perf_counter() - t)
+            out.append(time.process_time() - t)
         return min(out)
 
-    print(f"\nfloors (N = {n}, k = {k}, B = {b}, one thread): one pass over N × k doubles "
+    print(f"\nfloors (N = {n}, k = {k}, B = {b}, one thread, CPU time): one pass over N × k doubles "
           f"{1e3 * best(lambda: x.sum(axis=0)):.1f} ms; one QR {1e3 * best(lambda: np.linalg.qr(x)):.1f} ms; "
           f"one Gram XᵀX {1e3 * best(lambda: x.T @ x):.1f} ms; one k × N × B product "
           f"{1e3 * best(lambda: x.T @ e):.1f} ms")
@@ -77,6 +83,7 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=80000)
     ap.add_argument("--snr-db", type=float, default=10.0)
     ap.add_argument("--top", type=int, default=25)
+    ap.add_argument("--wall", action="store_true", help="profile with the wall clock (default: CPU time)")
     args = ap.parse_args()
     cfg = MonteCarloConfig(snr_db=[args.snr_db], n=[args.n], runs=1)
     ((_, task),) = cfg.tasks()
@@ -84,13 +91,15 @@ def main() -> None:
         t0 = time.perf_counter()
         realization_task(task)  # compiles the numba kernels and warms the caches of the process
         warm = time.perf_counter() - t0
-        prof = cProfile.Profile()
-        t0 = time.perf_counter()
+        prof = cProfile.Profile() if args.wall else cProfile.Profile(timer=time.process_time)
+        t0, c0 = time.perf_counter(), time.process_time()
         prof.enable()
         res = realization_task(task)
         prof.disable()
-        wall = time.perf_counter() - t0
-    print(f"one realization, N = {args.n}, {args.snr_db:g} dB: {wall:.2f} s profiled ({warm:.2f} s first run)")
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    print(f"one realization, N = {args.n}, {args.snr_db:g} dB: {wall:.2f} s wall, {cpu:.2f} s CPU profiled "
+          f"({warm:.2f} s first run); load average {os.getloadavg()}; profiler clock: "
+          f"{'wall' if args.wall else 'CPU'}")
     print("timing recorded by the task:", {k: round(v, 3) if isinstance(v, float) else v
                                            for k, v in res["timing"].items()})
     stats = pstats.Stats(prof)
