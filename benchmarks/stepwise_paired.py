@@ -21,9 +21,9 @@ import time
 from narmax.studies.montecarlo import MonteCarloConfig, realization_task
 
 
-def dump(path: str, method: str, runs: int, ns: list[int], snrs: list[float]) -> None:
+def dump(path: str, method: str, runs: int, ns: list[int], snrs: list[float], levels: str = "paper") -> None:
     """Outcome, terms and CPU time of ``method`` on every selected realization, written to ``path``."""
-    tasks = [(k, a) for k, a in MonteCarloConfig(methods=[method]).tasks()
+    tasks = [(k, a) for k, a in MonteCarloConfig(methods=[method], levels=levels).tasks()
              if a["n"] in ns and a["snr_db"] in snrs and a["run"] < runs]
     out = {}
     for i, (key, arg) in enumerate(tasks):
@@ -81,12 +81,13 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=40)
     ap.add_argument("--n", default="40000,80000")
     ap.add_argument("--snr-db", default="10,15,20")
+    ap.add_argument("--levels", default="paper", choices=("paper", "library"))
     ap.add_argument("--dump")
     ap.add_argument("--compare")
     args = ap.parse_args()
     if args.dump:
         dump(args.dump, args.method, args.runs, [int(v) for v in args.n.split(",")],
-             [float(v) for v in args.snr_db.split(",")])
+             [float(v) for v in args.snr_db.split(",")], args.levels)
     if args.compare and args.dump:
         with open(args.compare, encoding="utf-8") as a, open(args.dump, encoding="utf-8") as b:
             compare(json.load(a), json.load(b))
