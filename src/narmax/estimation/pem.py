@@ -24,9 +24,6 @@ from typing import Any
 
 import numpy as np
 import scipy.linalg
-from scipy.linalg.lapack import dpotrf as _dpotrf
-from scipy.linalg.lapack import dpotrs as _dpotrs
-from scipy.linalg.lapack import dtrtrs as _dtrtrs
 
 from ..errors import RankDeficientError
 from ..recursion import _cached_encoding, _compile_feedback, _recurse_cached
@@ -220,8 +217,8 @@ class PemFit(SubModelFit):
         xe = x.T @ eps
         if k:
             # w = x − G(GᵀG)⁻¹Gᵀx without forming it: ‖w‖² = ‖x‖² − ‖R⁻ᵀGᵀx‖², wᵀε = xᵀε − (R⁻ᵀGᵀx)ᵀ(R⁻ᵀGᵀε)
-            a = _solve_upper(self.r, self.g.T @ x, trans=1)
-            b = _solve_upper(self.r, self.g.T @ eps, trans=1)
+            a = scipy.linalg.solve_triangular(self.r, self.g.T @ x, trans="T", check_finite=False)
+            b = scipy.linalg.solve_triangular(self.r, self.g.T @ eps, trans="T", check_finite=False)
             nrm2 = col2 - np.einsum("ij,ij->j", a, a)
             gv = xe - a.T @ b
         else:
@@ -296,27 +293,6 @@ class PemFit(SubModelFit):
             pem_changes=list(self.changes),
             excluded_rows=self.excluded_rows,
         )
-
-
-def _solve_upper(r: np.ndarray, b: np.ndarray, trans: int = 0) -> np.ndarray:
-    """``scipy.linalg.solve_triangular(r, b, trans=trans, check_finite=False)`` for an upper ``r``, without its
-    per-call validation (the same LAPACK ``trtrs`` call, so the same bits; Gauss–Newton makes hundreds of
-    these k × k solves per selection, and the wrapper cost more than the solve)."""
-    if r.flags.f_contiguous:
-        x, info = _dtrtrs(r, b, lower=0, trans=trans)
-    else:  # as scipy: the transposed system, since trtrs expects Fortran order
-        x, info = _dtrtrs(r.T, b, lower=1, trans=int(not trans))
-    if info != 0:
-        raise np.linalg.LinAlgError(f"singular triangular factor (trtrs info {info})")
-    return x
-
-
-def _cho_solve_upper(r: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``scipy.linalg.cho_solve((r, False), b, check_finite=False)`` without its validation (the same ``potrs``)."""
-    x, info = _dpotrs(r, b, lower=0)
-    if info != 0:  # pragma: no cover - argument errors only
-        raise ValueError(f"potrs info {info}")
-    return x
 
 
 _RANK_RTOL = 1e-7
@@ -401,9 +377,10 @@ def _scaled_cholesky(gram: np.ndarray, names: list[str]) -> tuple[np.ndarray, np
         bad = [names[j] for j in np.flatnonzero(~np.isfinite(s) | (s == 0.0))]
         raise RankDeficientError(f"prediction-error gradient is zero or not finite for {', '.join(bad)}")
     a = gram / np.outer(s, s)
-    # scipy.linalg.cholesky(a, lower=False) without its per-call validation: the same potrf call
-    c, info = _dpotrf(a, lower=0, clean=1)
-    r = c if info == 0 else None
+    try:
+        r = scipy.linalg.cholesky(a, lower=False, check_finite=False)
+    except np.linalg.LinAlgError:
+        r = None
     if r is None or np.min(np.abs(np.diag(r))) < _RANK_RTOL:
         # name the culprit: the largest component of the eigenvector of the smallest eigenvalue
         w, v = np.linalg.eigh(a)
@@ -626,8 +603,8 @@ def pem_fit(
     used = relax = 1.0
     for it in range(1, max_iter + 1):  # noqa: B007 - reported after the loop
         rhs = (g.T @ eps) / s
-        delta = _cho_solve_upper(r, rhs) / s
-        rinv = _solve_upper(r, np.eye(k))
+        delta = scipy.linalg.cho_solve((r, False), rhs, check_finite=False) / s
+        rinv = scipy.linalg.solve_triangular(r, np.eye(k), check_finite=False)
         se = np.sqrt(np.einsum("ij,ij->i", rinv, rinv) * (v / dof)) / s
         z = delta / np.where(se > 0, se, np.inf)
         full_size = float(np.max(np.abs(z)))
