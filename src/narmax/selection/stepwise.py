@@ -129,7 +129,9 @@ class _State:
         else:
             # a prediction-error fit is not capped (two Gauss–Newton steps can leave it tens of SE
             # off) but converged to a screening tolerance in standard errors
-            opts = dict(self.full, pem_step_tol=LOOSE_PEM_STEP_TOL) if self.fitter.use_pem else self.loose
+            # with the steps of a linearly converging Gauss–Newton run extrapolated (fewer passes, same fixed point)
+            opts = (dict(self.full, pem_step_tol=LOOSE_PEM_STEP_TOL, pem_extrapolate=True) if self.fitter.use_pem
+                    else self.loose)
             fit = self.fitter.els(self.model, initial_errors=self.eps, start=start, extra=others, **opts)
             self.iterations += fit.iterations
         self.fit = fit
@@ -301,7 +303,12 @@ def stepwise_method(
     cols = list(state.model)
     if not cols:
         cols = fallback_model(fitter, sorted(forced_set), "stepwise", warn_list)
-    fit = fitter.els(cols, initial_errors=state.eps, start=state.fit, **els_kw)
+    if state.precise and cols == state.model and state.fit is not None and state.fit.estimator == "pem":
+        # the stopping decision was taken on this model's fit converged with the full options: it is the
+        # final fit (a Gauss–Newton refit from it would only confirm it)
+        fit = state.fit
+    else:
+        fit = fitter.els(cols, initial_errors=state.eps, start=state.fit, **els_kw)
     sig = t_test_significance(fit, lout, alpha)
     final_fout = state.f_out(n) if cols == state.model else np.full(len(cols), np.nan)
     sig.extra["F_out"] = final_fout
@@ -317,7 +324,7 @@ def stepwise_method(
             "n_tested": m,
             "stopped": stopped,
             "steps": n_steps,
-            "els_iterations_total": int(state.iterations + fit.iterations),
+            "els_iterations_total": int(state.iterations + (0 if fit is state.fit else fit.iterations)),
         },
     )
     result = finish_result("stepwise", fitter, fit, sig, history, info)
