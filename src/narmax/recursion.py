@@ -37,6 +37,18 @@ def _basis_value(kind: int, v: float, param: float) -> float:
 
 
 @numba.njit(cache=True)
+def _atom_transform(v: float, ipow: int, kind: int, param: float, opow: int) -> float:
+    """One atom's transform of a fed-back value: inner power, basis function, outer power."""
+    if ipow != 1:
+        v = v**ipow
+    if kind != 0:
+        v = _basis_value(kind, v, param)
+    if opow != 1:
+        v = v**opow
+    return v
+
+
+@numba.njit(cache=True)
 def _recurse(x, mult, term_ptr, a_lag, a_ipow, a_kind, a_param, a_opow, buf, target, start, mode):
     """Run the feedback recursion in place.
 
@@ -52,14 +64,7 @@ def _recurse(x, mult, term_ptr, a_lag, a_ipow, a_kind, a_param, a_opow, buf, tar
         for j in range(n_terms):
             prod = mult[n - start, j]
             for a in range(term_ptr[j], term_ptr[j + 1]):
-                v = buf[n - a_lag[a]]
-                if a_ipow[a] != 1:
-                    v = v ** a_ipow[a]
-                if a_kind[a] != 0:
-                    v = _basis_value(a_kind[a], v, a_param[a])
-                if a_opow[a] != 1:
-                    v = v ** a_opow[a]
-                prod *= v
+                prod *= _atom_transform(buf[n - a_lag[a]], a_ipow[a], a_kind[a], a_param[a], a_opow[a])
             acc += prod
         pred[n] = acc
         if mode == 0:
@@ -67,17 +72,6 @@ def _recurse(x, mult, term_ptr, a_lag, a_ipow, a_kind, a_param, a_opow, buf, tar
         else:
             buf[n] = acc
     return pred
-
-
-@numba.njit(cache=True)
-def _atom_transform(v: float, ipow: int, kind: int, param: float, opow: int) -> float:
-    if ipow != 1:
-        v = v**ipow
-    if kind != 0:
-        v = _basis_value(kind, v, param)
-    if opow != 1:
-        v = v**opow
-    return v
 
 
 @numba.njit(cache=True)
