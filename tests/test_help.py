@@ -71,3 +71,15 @@ def test_estimate_scales_with_the_study():
     assert not worth_estimating(big, tasks=1)
     assert workers_for(1) == 1 and workers_for(-1) >= 1 and workers_for(10_000) >= 1
     assert format_duration(30) == "30 s" and format_duration(600) == "10 min" and format_duration(7200) == "2.0 h"
+
+
+@pytest.mark.parametrize(("command", "has_validation"), [("fit", True), ("scale-search", True), ("predict", False),
+                                                          ("report", False)])
+def test_data_options_of_each_command(capsys, command, has_validation):
+    """``validation=False`` drops exactly the validation group (by name, not by position)."""
+    assert main([command, "--help"]) == 0
+    text = capsys.readouterr().out
+    for common in ("--input", "--output", "--columns", "--decimate", "--remove-mean"):
+        assert common in text, (command, common)
+    for name in ("--validation ", "--validation-input", "--validation-output", "--split"):
+        assert (name in text) == has_validation, (command, name)

@@ -299,30 +299,30 @@ def data_options(
         appear in the help).
     """
     needed = "; this or --split is required" if validation_required else ""
-    options = [
-        click.option("--input", "inputs", required=columns_required, metavar="COL[,COL...]",
-                     help="Input column(s), comma separated, in the order u1, u2, ..."),
-        click.option("--output", "output", required=columns_required, metavar="COL", help="Output column."),
-        click.option("--columns", metavar="NAME[,NAME...]",
-                     help="Names for all columns of the files (for files without a header line)."),
-        click.option("--validation", type=click.Path(dir_okay=False), metavar="VAL", multiple=several,
-                     help=f"Validation data file (same columns{needed})"
-                          + ("; repeat it for several validation records." if several else ".")),
-        click.option("--validation-input", "validation_inputs", metavar="COL[,COL...]",
-                     help="Input column(s) of the --validation file(s), if they differ from --input (e.g. other "
-                          "columns of the DATA file)."),
-        click.option("--validation-output", "validation_output", metavar="COL",
-                     help="Output column of the --validation file(s), if it differs from --output."),
-        click.option("--split", type=click.IntRange(min=1), metavar="N",
-                     help="Instead of --validation: identify on the first N samples (after decimation), validate "
-                          "on the rest" + (" (of every DATA file)." if several else ".")),
-        click.option("--decimate", type=click.IntRange(min=1), default=1, show_default=True,
-                     help="Anti-aliased decimation factor."),
-        click.option("--remove-mean/--keep-mean", default=False, show_default=True,
-                     help="Remove column means first."),
+    # (option, whether it belongs to the validation group that ``validation=False`` drops)
+    tagged = [
+        (click.option("--input", "inputs", required=columns_required, metavar="COL[,COL...]",
+                      help="Input column(s), comma separated, in the order u1, u2, ..."), False),
+        (click.option("--output", "output", required=columns_required, metavar="COL", help="Output column."), False),
+        (click.option("--columns", metavar="NAME[,NAME...]",
+                      help="Names for all columns of the files (for files without a header line)."), False),
+        (click.option("--validation", type=click.Path(dir_okay=False), metavar="VAL", multiple=several,
+                      help=f"Validation data file (same columns{needed})"
+                           + ("; repeat it for several validation records." if several else ".")), True),
+        (click.option("--validation-input", "validation_inputs", metavar="COL[,COL...]",
+                      help="Input column(s) of the --validation file(s), if they differ from --input (e.g. other "
+                          "columns of the DATA file)."), True),
+        (click.option("--validation-output", "validation_output", metavar="COL",
+                      help="Output column of the --validation file(s), if it differs from --output."), True),
+        (click.option("--split", type=click.IntRange(min=1), metavar="N",
+                      help="Instead of --validation: identify on the first N samples (after decimation), validate "
+                          "on the rest" + (" (of every DATA file)." if several else ".")), True),
+        (click.option("--decimate", type=click.IntRange(min=1), default=1, show_default=True,
+                      help="Anti-aliased decimation factor."), False),
+        (click.option("--remove-mean/--keep-mean", default=False, show_default=True,
+                      help="Remove column means first."), False),
     ]
-    if not validation:  # drop --validation, its columns and --split
-        options = options[:3] + options[7:]
+    options = [option for option, validation_group in tagged if validation or not validation_group]
 
     def decorate(callback: Callable[..., Any]) -> Callable[..., Any]:
         @functools.wraps(callback)
