@@ -444,3 +444,23 @@ def test_explicit_q_is_orthonormal(s3):
     np.testing.assert_allclose(psi[:, fit.pa], q @ fit.ra, atol=1e-10)
     r = scipy.linalg.qr(psi[:, fit.pa], mode="r")[0][: fit.k]
     np.testing.assert_allclose(np.abs(np.diag(r)), np.abs(np.diag(fit.ra)), rtol=1e-10)
+
+
+@pytest.mark.parametrize("method", ["bootstrap", "ttest", "stepwise", "frols"])
+def test_held_input_with_noise_candidates(method):
+    """A held input aliases its lag products exactly; with noise candidates the prediction-error rows must still
+    be found (the burn-in's least squares on every process candidate was rank deficient and raised)."""
+    rng = np.random.default_rng(3)
+    n = 800
+    u = np.repeat(rng.uniform(-1, 1, n // 10), 10)  # held for 10 samples: u(n-1)² = u(n)u(n-1) + u(n-1)u(n-2) - u(n)u(n-2)
+    e = rng.normal(0, 0.02, n)
+    z = np.zeros(n)
+    for k in range(1, n):
+        z[k] = 0.8 * z[k - 1] + 0.5 * u[k - 1] - 0.2 * u[k - 1] ** 2 + e[k] + 0.5 * e[k - 1]
+    design = Design(parse_spec("poly:nu=2,nz=1,ne=1,degree=2").terms, Record(u, z))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SelectionWarning)
+        res = select_structure(design, method)
+    names = set(selected_names(design, res))
+    assert {"z(n-1)", "u(n-1)"} <= names
+    assert np.isfinite(res.fit.theta).all() and np.isfinite(res.std_errors).all()

@@ -586,9 +586,21 @@ class SubsetFitter:
         sub-model and every method is judged on the same rows.
         """
         if self.pem_keep is None:
-            theta = self.ls(self.proc).theta if self.kp else np.zeros(0)
-            self.pem_keep = burn_in_mask(self.design, self.proc, theta)
+            cols = self.independent_process_columns()
+            theta = self.ls(cols).theta if cols.size else np.zeros(0)
+            self.pem_keep = burn_in_mask(self.design, cols, theta)
         return self.pem_keep
+
+    def independent_process_columns(self) -> np.ndarray:
+        """The process candidates, less those that the pivoted QR finds linearly dependent on the others.
+
+        All of them when the process regressors have full rank; otherwise the first ``rank`` pivots (in
+        column order) — e.g. for a held (piecewise constant) input, whose lag products alias exactly.
+        """
+        rank = self.process_rank()
+        if rank == self.kp:
+            return self.proc
+        return self.proc[np.sort(self.perm0[:rank])]
 
     def _coarse_fitter(self) -> SubsetFitter | None:
         """A fitter of the first ``COARSE_ROWS`` rows (records in order; built once), or None for short data."""
