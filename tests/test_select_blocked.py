@@ -4,6 +4,7 @@ validation columns of narmax fit (issue 11 follow-up)."""
 from __future__ import annotations
 
 import json
+import warnings
 
 import numpy as np
 import pandas as pd
@@ -133,3 +134,59 @@ def test_free_run_choice_takes_the_significance_choice_noise_terms():
         kept = {design.term_names[i] for i in res.selected if design.noise_mask[i]}
         assert kept == noise, method
         assert res.fit.estimator != "ls" and res.info.details["noise_terms"] is not None
+
+
+def boost_converter_record(n: int, seed: int) -> Record:
+    """Averaged model of a boost converter (L = 1 mH, C = 1 mF, R = 10 Ω, 12 V in, 5 kHz sampling): output voltage
+    for a duty cycle held for 5–30 samples at a time, 50 mV measurement noise."""
+    rng = np.random.default_rng(seed)
+    d = np.empty(n)
+    k = 0
+    while k < n:
+        m = int(rng.integers(5, 30))
+        d[k:k + m] = rng.uniform(0.2, 0.6)
+        k += m
+    inductance, capacitance, load, vin, h = 1e-3, 1e-3, 10.0, 12.0, 2e-5
+
+    def f(x, dk):
+        return np.array([(vin - (1 - dk) * x[1]) / inductance, ((1 - dk) * x[0] - x[1] / load) / capacitance])
+
+    x = np.array([1.2, 15.0])
+    v = np.empty(n)
+    for k, dk in enumerate(d):
+        v[k] = x[1]
+        for _ in range(10):  # RK4, 10 steps per sample
+            k1 = f(x, dk)
+            k2 = f(x + h / 2 * k1, dk)
+            k3 = f(x + h / 2 * k2, dk)
+            k4 = f(x + h * k3, dk)
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return Record(d[:, None], v + rng.normal(0, 0.05, n))
+
+
+def test_noise_terms_that_do_not_predict_held_out_data_are_dropped():
+    """A held input aliases products of its lags with e(n−k): FROLS' noise passes found pairs of such terms with
+    large opposite coefficients (±17) whose error recursion is unstable for other input levels — the fresh
+    record's one-step VAF was −1,051 % while its free run fitted 99.5 %.  The one-step check on the held-out
+    blocks drops them."""
+    est = NarmaxRegressor(candidates="poly:nu=4,nz=2,ne=2,degree=3")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        est.fit(boost_converter_record(1000, 1))
+    check = est.selection_.info.details["noise_check"]
+    assert check is not None and not check["kept"] and check["one_step_rmse"] > check["one_step_rmse_without"]
+    assert not any("e(n-" in str(t) for t in est.model_.terms)
+    fresh = est.model_.fit_metrics(boost_converter_record(1000, 2))
+    assert fresh["one_step_vaf"] > 99.0 and fresh["free_run_vaf"] > 98.0
+
+
+def test_noise_terms_of_a_narmax_system_pass_the_one_step_check():
+    system = get_system("narmax-c")
+    rec, _, _ = system.simulate(2000, None, 0)
+    design = Design(parse_spec(system.default_candidates).terms, rec)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = select_structure(design, "bootstrap", select="free_run")
+    check = res.info.details["noise_check"]
+    assert check is not None and check["kept"] and check["one_step_rmse"] < check["one_step_rmse_without"]
+    assert any(design.noise_mask[i] for i in res.selected)

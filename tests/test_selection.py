@@ -452,7 +452,8 @@ def test_held_input_with_noise_candidates(method):
     be found (the burn-in's least squares on every process candidate was rank deficient and raised)."""
     rng = np.random.default_rng(3)
     n = 800
-    u = np.repeat(rng.uniform(-1, 1, n // 10), 10)  # held for 10 samples: u(n-1)² = u(n)u(n-1) + u(n-1)u(n-2) - u(n)u(n-2)
+    # held for 10 samples: u(n-1)² = u(n)u(n-1) + u(n-1)u(n-2) - u(n)u(n-2)
+    u = np.repeat(rng.uniform(-1, 1, n // 10), 10)
     e = rng.normal(0, 0.02, n)
     z = np.zeros(n)
     for k in range(1, n):

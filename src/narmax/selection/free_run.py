@@ -26,7 +26,12 @@ on the held-out parts.  The chosen model is always re-estimated on the whole des
 intervals of that estimate (``interval="t"``).
 
 **Noise terms.**  The chosen process structure takes the significance choice's noise terms when that model
-simulates within the parsimony tolerance (the free run cannot judge noise terms).
+simulates within the parsimony tolerance (the free run cannot judge noise terms).  Noise terms are then
+judged where they act, by one-step prediction: the chosen model and its process part are fitted on each
+fold's training data and their one-step prediction errors pooled over the held-out data (the start-up of
+the error recursion left out of both); when the noise terms do not lower that RMSE — their error
+recursion amplifies instead of whitening the errors of data they were not fitted to, as aliased products
+of a held input with e(n−k) do — the model is returned without them (``details["noise_check"]``).
 
 **Simulation check** (``estimator="auto"``).  The chosen model is also estimated by simulation error on the
 same training data and scored the same way; when that beats the one-step estimate by more than the
@@ -48,10 +53,12 @@ import numpy as np
 from ..data import Record
 from ..errors import DataError, NarmaxError, ParameterError
 from ..estimation import SubsetFitter
+from ..estimation.error_filter import spectral_radius
 from ..estimation.lstsq import lstsq_qr
+from ..estimation.pem import BURN_IN_DECAY
 from ..estimation.simulation import estimate_initial_state, simulation_fit
 from ..metrics import free_run_band, leaves_band, vaf
-from ..recursion import free_run_record
+from ..recursion import free_run_record, one_step_record
 from ..regressors import Design
 from .elimination import finish_result
 from .results import SelectionResult, SelectionWarning
@@ -479,6 +486,25 @@ def free_run_selection(
                 scores.append(alt)
                 chosen = len(scores) - 1
                 cols = variant
+    noise_check = None
+    if chosen is not None and design.noise_mask[cols].any():
+        pieces = _one_step_pieces(design.records, source, fold_list, k, h)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            noise_check = _noise_check(design, pieces, fitters, cols, start, els_kw)
+        if noise_check is not None and not noise_check["kept"]:
+            proc = [c for c in cols if not design.noise_mask[c]]
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                alt = scored.get(tuple(proc)) or _score_on_folds(
+                    design, fold_list, fitters, proc, start, band, els_kw,
+                    [[] for _ in fold_list] if estimator == "simulation" else None)
+            if alt is None or alt.diverged:
+                noise_check["kept"] = True  # the process part alone does not simulate: keep the model as chosen
+            else:
+                scores.append(alt)
+                chosen = len(scores) - 1
+                cols = proc
     details = dict(res.info.details)
     details.update({
         "select": "free_run",
@@ -493,6 +519,7 @@ def free_run_selection(
         "chosen": chosen,
         "significance_terms": [design.term_names[c] for c in sig_cols],
         "noise_terms": noise_swap,
+        "noise_check": noise_check,
     })
     if estimator == "auto" and chosen is not None:
         with warnings.catch_warnings():
@@ -575,3 +602,75 @@ def _score_on_folds(
     z, y = np.concatenate(z_all), np.concatenate(y_all)
     e = z - y
     return PathScore(fcols0, float(np.sqrt(np.mean(e * e))), float(vaf(z, y)), False, theta0, how, n_proc)
+
+
+
+def _one_step_pieces(
+    records: Sequence[Record], source: str, fold_list: Sequence[tuple[Design, Sequence[Record]]],
+    folds: int | None, holdout: float | None,
+) -> list[list[tuple[Record, int | None]]]:
+    """Per fold, the records the one-step check runs the error recursion on and the first sample it scores.
+
+    A held-out block or part is scored inside its own record from the block's first sample on, so that the
+    error recursion has run over the measured data before it (one-step prediction may use every past
+    measurement) instead of starting from zero pre-sample errors at the block; the first block of a record,
+    which has no past, is not scored.  Validation records are scored from the recursion's start-up on
+    (``None``: the burn-in of :func:`_noise_check`).
+    """
+    if source == "blocked":
+        out: list[list[tuple[Record, int | None]]] = [[] for _ in range(int(folds))]
+        for r in records:
+            edges = [int(round(r.n_samples * j / folds)) for j in range(folds + 1)]
+            for j in range(1, folds):
+                out[j].append((r.slice(0, edges[j + 1]), edges[j]))
+        return out
+    if source == "holdout":
+        return [[(r, _cut(r.n_samples, holdout)) for r in records]]
+    return [[(r, None) for r in held] for _, held in fold_list]
+
+
+def _noise_check(
+    design: Design,
+    pieces: Sequence[Sequence[tuple[Record, int | None]]],
+    fitters: Sequence[SubsetFitter],
+    cols: list[int],
+    start: int,
+    els_kw: dict[str, Any],
+) -> dict[str, Any] | None:
+    """Whether the noise terms of ``cols`` lower the pooled one-step prediction RMSE on the held-out data.
+
+    The model and its process part are fitted on each fold's training data and score the same samples of
+    that fold's ``pieces`` (:func:`_one_step_pieces`; a piece without a first sample leaves out the error
+    recursion's start-up, :meth:`NarmaxModel.one_step_burn_in` of the fold's model, at most a fifth of the
+    record).  None when a fit fails or there are no process terms to compare with.
+    """
+    proc = [c for c in cols if not design.noise_mask[c]]
+    if not proc:
+        return None
+    sums = {"with": 0.0, "without": 0.0}
+    count = 0
+    for fold_pieces, fitter in zip(pieces, fitters, strict=True):
+        if not fold_pieces:
+            continue
+        try:
+            fits = {"with": fitter.els(cols, warn=False, **els_kw), "without": fitter.els(proc, warn=False, **els_kw)}
+        except (NarmaxError, np.linalg.LinAlgError):
+            return None
+        rho = spectral_radius(design, fits["with"].cols, fits["with"].theta, "e")
+        burn = 0 if rho == 0.0 else int(np.ceil(np.log(BURN_IN_DECAY) / np.log(min(max(rho, 0.5), 0.9995))))
+        for r, first in fold_pieces:
+            if first is None:
+                first = start + min(burn, (r.n_samples - start) // 5)
+            first = max(int(first), start)
+            for name, fit in fits.items():
+                with np.errstate(all="ignore"):
+                    _, e = one_step_record([design.terms[c] for c in fit.cols], fit.theta, r, start)
+                tail = e[first:]
+                sums[name] += float(tail @ tail) if np.all(np.isfinite(tail)) else math.inf
+            count += r.n_samples - first
+    if count == 0:
+        return None
+    rmse = {name: math.sqrt(v / count) if math.isfinite(v) else math.inf for name, v in sums.items()}
+    return {"terms": [design.term_names[c] for c in cols if design.noise_mask[c]],
+            "one_step_rmse": rmse["with"], "one_step_rmse_without": rmse["without"],
+            "kept": bool(rmse["with"] < rmse["without"])}
