@@ -359,14 +359,11 @@ class NarmaxModel:
         from types import SimpleNamespace
 
         from .estimation.error_filter import spectral_radius
-        from .estimation.pem import BURN_IN_DECAY
+        from .estimation.pem import burn_in_rows
 
         holder = SimpleNamespace(terms=self.terms)
         rho = spectral_radius(holder, np.arange(len(self.terms)), np.asarray(self.coefficients, dtype=float), "e")
-        if rho == 0.0:
-            return 0
-        rho = min(max(rho, 0.5), 0.9995)
-        return int(np.ceil(np.log(BURN_IN_DECAY) / np.log(rho)))
+        return 0 if rho == 0.0 else burn_in_rows(rho)
 
     def fit_metrics(self, data, *, initial: str = "estimate", window: int | None = INITIAL_WINDOW) -> dict[str, Any]:
         """The labelled fit figures on data and how they were computed (:meth:`Prediction.fit`).

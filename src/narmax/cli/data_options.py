@@ -311,12 +311,12 @@ def data_options(
                            + ("; repeat it for several validation records." if several else ".")), True),
         (click.option("--validation-input", "validation_inputs", metavar="COL[,COL...]",
                       help="Input column(s) of the --validation file(s), if they differ from --input (e.g. other "
-                          "columns of the DATA file)."), True),
+                           "columns of the DATA file)."), True),
         (click.option("--validation-output", "validation_output", metavar="COL",
                       help="Output column of the --validation file(s), if it differs from --output."), True),
         (click.option("--split", type=click.IntRange(min=1), metavar="N",
                       help="Instead of --validation: identify on the first N samples (after decimation), validate "
-                          "on the rest" + (" (of every DATA file)." if several else ".")), True),
+                           "on the rest" + (" (of every DATA file)." if several else ".")), True),
         (click.option("--decimate", type=click.IntRange(min=1), default=1, show_default=True,
                       help="Anti-aliased decimation factor."), False),
         (click.option("--remove-mean/--keep-mean", default=False, show_default=True,

@@ -42,7 +42,8 @@ from .fits import SubModelFit
 from .lstsq import unscaled_covariance
 from .results import PEMResult
 
-__all__ = ["PemFit", "pem_fit", "burn_in_mask", "PEM_STEP_TOL", "PEM_MAX_ITER", "BURN_IN_DECAY", "EXTRAPOLATION_MAX"]
+__all__ = ["PemFit", "pem_fit", "burn_in_mask", "burn_in_rows", "PEM_STEP_TOL", "PEM_MAX_ITER", "BURN_IN_DECAY",
+           "EXTRAPOLATION_MAX"]
 
 
 PEM_STEP_TOL = 0.05
@@ -464,6 +465,15 @@ BURN_IN_DECAY = 1e-4
 """The burn-in rows of :func:`burn_in_mask` let the start-up transient decay to this fraction."""
 
 
+def burn_in_rows(rho: float) -> int:
+    """Samples a recursion with root modulus ``rho`` needs to forget its zero start to :data:`BURN_IN_DECAY`.
+
+    ⌈log BURN_IN_DECAY / log ρ⌉ with ρ clipped to [0.5, 0.9995].
+    """
+    rho = min(max(float(rho), 0.5), 0.9995)
+    return int(np.ceil(np.log(BURN_IN_DECAY) / np.log(rho)))
+
+
 def burn_in_mask(design: Design, cols: np.ndarray, theta: np.ndarray) -> np.ndarray:
     """Rows kept in the prediction-error criterion: all but a burn-in at the start of every record.
 
@@ -474,9 +484,7 @@ def burn_in_mask(design: Design, cols: np.ndarray, theta: np.ndarray) -> np.ndar
     dominate the criterion and pull spurious terms in.  The first ⌈log(BURN_IN_DECAY)/log ρ⌉ rows of
     each record are therefore left out (at least 10 × the largest lag, at most a fifth of the record).
     """
-    rho = max(spectral_radius(design, cols, theta, "z"), spectral_radius(design, cols, theta, "e"))
-    rho = min(max(rho, 0.5), 0.9995)
-    rows = int(np.ceil(np.log(BURN_IN_DECAY) / np.log(rho)))
+    rows = burn_in_rows(max(spectral_radius(design, cols, theta, "z"), spectral_radius(design, cols, theta, "e")))
     lo = 10 * max(design.max_lag, 1)
     keep = np.ones(design.n_rows, dtype=bool)
     for a, b in zip(design.offsets[:-1], design.offsets[1:], strict=True):

@@ -55,7 +55,7 @@ from ..errors import DataError, NarmaxError, ParameterError
 from ..estimation import SubsetFitter
 from ..estimation.error_filter import spectral_radius
 from ..estimation.lstsq import lstsq_qr
-from ..estimation.pem import BURN_IN_DECAY
+from ..estimation.pem import burn_in_rows
 from ..estimation.simulation import estimate_initial_state, simulation_fit
 from ..metrics import free_run_band, leaves_band, vaf
 from ..recursion import free_run_record, one_step_record
@@ -180,7 +180,7 @@ def blocked_folds(records: Sequence[Record], folds: int, max_lag: int) -> list[t
     k = check_folds(folds)
     out: list[tuple[list[Record], list[Record]]] = [([], []) for _ in range(k)]
     for i, r in enumerate(records):
-        edges = [int(round(r.n_samples * j / k)) for j in range(k + 1)]
+        edges = _block_edges(r.n_samples, k)
         which = "the data" if len(records) == 1 else f"record {i + 1} of {len(records)}"
         for j in range(k):
             a, b = edges[j], edges[j + 1]
@@ -194,6 +194,11 @@ def blocked_folds(records: Sequence[Record], folds: int, max_lag: int) -> list[t
                 if hi - lo > max_lag + 1:
                     train.append(r.slice(lo, hi))
     return out
+
+
+def _block_edges(n: int, folds: int) -> list[int]:
+    """First sample of each of ``folds`` contiguous blocks of ``n`` samples, and ``n``."""
+    return [int(round(n * j / folds)) for j in range(folds + 1)]
 
 
 @dataclass
@@ -604,7 +609,6 @@ def _score_on_folds(
     return PathScore(fcols0, float(np.sqrt(np.mean(e * e))), float(vaf(z, y)), False, theta0, how, n_proc)
 
 
-
 def _one_step_pieces(
     records: Sequence[Record], source: str, fold_list: Sequence[tuple[Design, Sequence[Record]]],
     folds: int | None, holdout: float | None,
@@ -620,7 +624,7 @@ def _one_step_pieces(
     if source == "blocked":
         out: list[list[tuple[Record, int | None]]] = [[] for _ in range(int(folds))]
         for r in records:
-            edges = [int(round(r.n_samples * j / folds)) for j in range(folds + 1)]
+            edges = _block_edges(r.n_samples, folds)
             for j in range(1, folds):
                 out[j].append((r.slice(0, edges[j + 1]), edges[j]))
         return out
@@ -657,7 +661,7 @@ def _noise_check(
         except (NarmaxError, np.linalg.LinAlgError):
             return None
         rho = spectral_radius(design, fits["with"].cols, fits["with"].theta, "e")
-        burn = 0 if rho == 0.0 else int(np.ceil(np.log(BURN_IN_DECAY) / np.log(min(max(rho, 0.5), 0.9995))))
+        burn = 0 if rho == 0.0 else burn_in_rows(rho)
         for r, first in fold_pieces:
             if first is None:
                 first = start + min(burn, (r.n_samples - start) // 5)
