@@ -472,6 +472,16 @@ def free_run_selection(
         cols = sig_cols
     else:
         cols = sorted(scores[chosen].cols)
+
+    def score_off_path(variant: list[int]) -> PathScore | None:
+        """The score of a model that may not be on the path (scored the same way; fresh warm starts)."""
+        if tuple(variant) in scored:
+            return scored[tuple(variant)]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return _score_on_folds(design, fold_list, fitters, variant, start, band, els_kw,
+                                   [[] for _ in fold_list] if estimator == "simulation" else None)
+
     noise_swap = None
     if chosen is not None and sig_noise:
         # the free run cannot judge noise terms (they vanish in it), so a path model without the method's noise
@@ -479,11 +489,7 @@ def free_run_selection(
         # significance choice's noise terms instead when that model simulates within the parsimony tolerance
         variant = sorted({c for c in cols if not design.noise_mask[c]} | sig_noise)
         if variant != cols:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                alt = scored.get(tuple(variant)) or _score_on_folds(
-                    design, fold_list, fitters, variant, start, band, els_kw,
-                    [[] for _ in fold_list] if estimator == "simulation" else None)
+            alt = score_off_path(variant)
             ok = alt is not None and not alt.diverged and alt.rmse <= scores[chosen].rmse * (1.0 + parsimony)
             noise_swap = {"terms": [design.term_names[c] for c in variant],
                           "free_run_rmse": None if alt is None or alt.diverged else float(alt.rmse), "kept": bool(ok)}
@@ -499,11 +505,7 @@ def free_run_selection(
             noise_check = _noise_check(design, pieces, fitters, cols, start, els_kw)
         if noise_check is not None and not noise_check["kept"]:
             proc = [c for c in cols if not design.noise_mask[c]]
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                alt = scored.get(tuple(proc)) or _score_on_folds(
-                    design, fold_list, fitters, proc, start, band, els_kw,
-                    [[] for _ in fold_list] if estimator == "simulation" else None)
+            alt = score_off_path(proc)
             if alt is None or alt.diverged:
                 noise_check["kept"] = True  # the process part alone does not simulate: keep the model as chosen
             else:
