@@ -368,6 +368,20 @@ def _gram(g: np.ndarray) -> np.ndarray:
         return g.T @ g
 
 
+def _linearisation(gradient: _Gradient, theta: np.ndarray, eps: np.ndarray, names: list[str]):
+    """(Ψ̃, lags, a, coefs, s, R) at ``theta`` (:func:`_scaled_cholesky` of the gradient's Gram), or None when the
+    gradient is not finite or its Gram is numerically singular — an unstable error filter 1/C at ``theta``."""
+    g, lags, a, coefs = gradient(theta, eps)
+    gram = _gram(g)
+    if not np.all(np.isfinite(gram)):
+        return None
+    try:
+        s, r = _scaled_cholesky(gram, names)
+    except RankDeficientError:
+        return None
+    return g, lags, a, coefs, s, r
+
+
 def _scaled_cholesky(gram: np.ndarray, names: list[str]) -> tuple[np.ndarray, np.ndarray]:
     """Column norms s and the upper Cholesky factor of the scaled Gram matrix; raise on dependent columns.
 
@@ -597,15 +611,16 @@ def pem_fit(
     converged = False
     it = 0
     gradient = _Gradient(design, cols, keep)
-    g, lags, a, coefs = gradient(theta, eps)
-    gram = _gram(g)
-    if not np.all(np.isfinite(gram)) and noise.any() and theta is not quiet:
+    lin = _linearisation(gradient, theta, eps, names)
+    if lin is None and noise.any() and theta is not quiet:
         # the error filter 1/C of the start is unstable (its energy can still be finite on a short
-        # record): the quiet start has no error feedback, so its gradient is Ψ itself
+        # record, while the gradient explodes): the quiet start has no error feedback, so its gradient is Ψ
         theta, eps, v = quiet, eps_q, v_q
-        g, lags, a, coefs = gradient(theta, eps)
-        gram = _gram(g)
-    s, r = _scaled_cholesky(gram, names)
+        lin = _linearisation(gradient, theta, eps, names)
+    if lin is None:  # Ψ itself is deficient: name it
+        _scaled_cholesky(_gram(gradient(theta, eps)[0]), names)
+        raise RankDeficientError("prediction-error gradient is rank deficient")  # pragma: no cover - raised above
+    g, lags, a, coefs, s, r = lin
     # extrapolation: the last Gauss–Newton direction (standard errors), the factor it was taken with, the next factor
     prev_z: np.ndarray | None = None
     used = relax = 1.0
@@ -640,25 +655,39 @@ def pem_fit(
                 # lowers the energy; halving ten times to find out cost ten error recursions)
                 break
             mu *= 0.5
+        lin = None
+        unstable = False
+        while accepted and float(np.max(np.abs(mu * z))) >= step_tol:
+            lin = _linearisation(gradient, cand, e_new, names)
+            if lin is not None:
+                break
+            # the energy is lower but the error filter is unstable there (the gradient explodes, its columns
+            # collapse onto the growing mode; on a short record the energy stays finite): not an admissible
+            # predictor, so shorter steps toward it
+            unstable, accepted = True, False
+            mu *= 0.5
+            while mu >= 1.0 / 1024:
+                cand = theta + mu * delta
+                e_new, v_new = errors(cand)
+                if v_new <= v:
+                    accepted = True
+                    break
+                mu *= 0.5
         if not accepted:
-            converged = True  # no descent left at this resolution: a (local) minimum
+            # no descent left at this resolution: a (local) minimum, unless only unstable steps lowered it
+            converged = not unstable
             changes.append(0.0)
             break
         size = float(np.max(np.abs(mu * delta) / np.where(se > 0, se, np.inf)))
         changes.append(size)
         prev_z, used = z, mu
         theta, eps, v = cand, e_new, v_new
-        if size < step_tol:
+        if lin is None:
             # a step of under step_tol standard errors changes Ψ̃ by as little: keep the gradient
             # (and covariance) of the start of the step rather than pay for another one
             converged = True
             break
-        g_new, lags_new, a_new, coefs_new = gradient(theta, eps)
-        gram = _gram(g_new)
-        if not np.all(np.isfinite(gram)):
-            break  # linearised recursion unstable here (or its Gram overflows): keep the estimate, not converged
-        g, lags, a, coefs = g_new, lags_new, a_new, coefs_new
-        s, r = _scaled_cholesky(gram, names)
+        g, lags, a, coefs, s, r = lin
     if v > divergence_limit(fitter.yy):
         raise divergence_error(it, v)
     return PemFit(
