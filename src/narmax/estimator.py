@@ -5,6 +5,7 @@ from __future__ import annotations
 import inspect
 import json
 import time
+import warnings
 from typing import Any
 
 import numpy as np
@@ -17,7 +18,7 @@ from .limits import check_design
 from .metrics import vaf
 from .model import NarmaxModel
 from .regressors import Design
-from .selection import SelectionResult, method_names, select_structure
+from .selection import SelectionResult, SelectionWarning, method_names, select_structure
 from .selection.free_run import (
     DEFAULT_FOLDS,
     DEFAULT_HOLDOUT,
@@ -313,25 +314,37 @@ class NarmaxRegressor:
         options = dict(self.method_options or {})
         options.setdefault("max_iter", self.max_iter)
         options.setdefault("tol", self.tol)
-        sel = select_structure(
-            design,
-            self.method,
-            alpha=self.alpha,
-            n_bootstrap=self.n_bootstrap,
-            seed=self.seed,
-            forced=forced_idx,
-            **select_kw,
-            **options,
-        )
-        sel.info.details["select_requested"] = self.select
+        def select(**kw: Any) -> tuple[SelectionResult, NarmaxModel]:
+            sel = select_structure(design, self.method, alpha=self.alpha, n_bootstrap=self.n_bootstrap,
+                                   seed=self.seed, forced=forced_idx, **kw, **options)
+            sel.info.details["select_requested"] = self.select
+            model = self._build_model(design, sel, user_records)
+            model.input_offsets = np.asarray(u0, dtype=float)
+            model.output_offset = float(z0)
+            return sel, model
+
         self.candidates_ = cset
-        self.selection_ = sel
         self.design_ = design
         self.n_samples_ = int(sum(r.n_samples for r in records))
-        self.model_ = self._build_model(design, sel, user_records)
-        self.model_.input_offsets = np.asarray(u0, dtype=float)
-        self.model_.output_offset = float(z0)
-        self.stability_ = self.model_.stability(user_records)
+        sel, model = select(**select_kw)
+        stability = model.stability(user_records)
+        if self.select == "auto" and rule == "significance" and self.method != "none" and not stability.bounded:
+            # too short for held-out scoring, and the significance choice's free run diverges on the data it was
+            # fitted to (measured: 256 samples of the Cascaded Tanks with a degree-3 polynomial set): choose on
+            # the method's path by the free run on the identification records themselves
+            sel_in, model_in = select(select="free_run", validation=records)
+            stability_in = model_in.stability(user_records)
+            if stability_in.bounded:
+                sel_in.info.details["validation"] = "identification"
+                msg = ("the significance choice's free run diverges on the identification data, which is too short "
+                       "for held-out scoring; the model was chosen on the method's path by its free run on the "
+                       "identification data itself (in-sample)")
+                warnings.warn(msg, SelectionWarning, stacklevel=2)
+                sel_in.info.warnings = [*sel_in.info.warnings, msg]
+                sel, model, stability = sel_in, model_in, stability_in
+        self.selection_ = sel
+        self.model_ = model
+        self.stability_ = stability
         self.model_.info["stability"] = self.stability_.to_dict()
         self.elapsed_s_ = time.perf_counter() - t0
         return self

@@ -141,6 +141,8 @@ def fit(paths: tuple[str, ...], data: DataOptions, spec: str, method: str, alpha
         source = details.get("validation")
         if source == "validation":
             where = "the validation data"
+        elif source == "identification":
+            where = "the identification data itself (in-sample)"
         elif source == "blocked":
             where = f"{details.get('folds')} cross-validation blocks of the identification data"
         else:

@@ -34,7 +34,9 @@ from ..data import Record
 from ..errors import NarmaxError, ParameterError
 from ..estimation import FitCache, check_alpha
 from ..estimation.simulation import simulation_refit
+from ..metrics import free_run_band, leaves_band
 from ..parallel import single_threaded_blas
+from ..recursion import free_run_record
 from ..regressors import Design
 from ..terms import Term
 from .free_run import PARSIMONY, check_folds, check_holdout, check_select, free_run_selection
@@ -174,10 +176,20 @@ def select_structure(
             result = _simulation_estimate(design, result, alpha)
         elif check is not None and check["kept"] and result.fit.estimator != "simulation":
             try:  # estimator="auto": the simulation-error estimate simulated the held-out data better
-                result = _simulation_estimate(design, result, alpha)
+                fit = simulation_refit(design, result.fit)
             except (NarmaxError, np.linalg.LinAlgError) as exc:
                 check["kept"] = False
                 check["failed"] = str(exc)
+            else:
+                if _leaves_band(design, fit):
+                    # the estimate on all the data is not the one the check scored: measured on the Cascaded
+                    # Tanks estimation record, a linear model whose simulation-error estimate stopped unconverged
+                    # with an output root of modulus 1.02, barely excited by the validation input
+                    check["kept"] = False
+                    check["failed"] = ("its free run on the identification records (from the measured initial "
+                                       "outputs) leaves the bounded band")
+                else:
+                    result = _simulation_estimate(design, result, alpha, fit)
     result.info.elapsed_s = time.perf_counter() - t0
     if result.term_names is None:
         result.term_names = [str(design.terms[int(i)]) for i in result.selected]
@@ -195,10 +207,24 @@ def select_structure(
     return result
 
 
-def _simulation_estimate(design: Design, result: SelectionResult, alpha: float) -> SelectionResult:
-    """``result`` with its model re-estimated by simulation error (t intervals of that estimate)."""
+def _leaves_band(design: Design, fit: Any) -> bool:
+    """True when the free run of ``fit`` on the design's records, started from the measured outputs, leaves the
+    bounded band (:func:`narmax.metrics.free_run_band`; what ``NarmaxModel.stability`` reports)."""
+    terms = [design.terms[int(c)] for c in fit.columns]
+    band = free_run_band([r.z for r in design.records])
+    with np.errstate(all="ignore"):
+        return any(leaves_band(free_run_record(terms, fit.theta, r, design.max_lag)[design.max_lag:], band)
+                   is not None for r in design.records)
+
+
+def _simulation_estimate(
+    design: Design, result: SelectionResult, alpha: float, fit: Any = None
+) -> SelectionResult:
+    """``result`` with its model re-estimated by simulation error (t intervals of that estimate; ``fit``: the
+    simulation-error refit when already computed)."""
     one_step = result.fit
-    fit = simulation_refit(design, one_step)
+    if fit is None:
+        fit = simulation_refit(design, one_step)
     result.fit = fit
     result.std_errors, result.ci_low, result.ci_high = t_intervals(fit, alpha)
     result.interval = "t"

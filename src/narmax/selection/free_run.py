@@ -60,6 +60,7 @@ from ..estimation.simulation import estimate_initial_state, simulation_fit
 from ..metrics import free_run_band, leaves_band, vaf
 from ..recursion import free_run_record, one_step_record
 from ..regressors import Design
+from ..terms import Lagged, Term
 from .elimination import finish_result
 from .results import SelectionResult, SelectionWarning
 from .ttest import t_test_significance
@@ -309,6 +310,37 @@ def choose_on_path(scores: Sequence[PathScore], parsimony: float = PARSIMONY) ->
     return min(near, key=lambda i: (scores[i].size, scores[i].rmse, scores[i].n_terms))
 
 
+def _has_input(design: Design, cols: Sequence[int]) -> bool:
+    """True when one of the terms involves an input (or the candidate set has no input terms at all)."""
+    def with_input(c: int) -> bool:
+        return any(sig.startswith("u") for sig in design.terms[c].signals)
+    return any(with_input(c) for c in cols) or not any(with_input(c) for c in range(design.p))
+
+
+def _simulates(design: Design, scores: Sequence[PathScore], i: int | None) -> bool:
+    """True when model ``i`` is bounded, depends on an input, and simulates better than the scoring data's mean."""
+    return i is not None and not scores[i].diverged and scores[i].vaf > 0.0 and _has_input(design, scores[i].cols)
+
+
+def _is_linear(term: Term) -> bool:
+    """The constant or a single lagged signal to the first power."""
+    return term.is_constant or (len(term.factors) == 1 and isinstance(term.factors[0][0], Lagged)
+                                and term.factors[0][1] == 1)
+
+
+def _linear_parts(design: Design, path: Sequence[Sequence[int]]) -> list[list[int]]:
+    """The distinct linear parts (:func:`_is_linear` terms) of the path models that are not path models, with an
+    input term, largest first."""
+    have = {tuple(sorted(int(c) for c in cols)) for cols in path}
+    out: list[list[int]] = []
+    for cols in sorted(path, key=len, reverse=True):
+        lin = sorted(int(c) for c in cols if _is_linear(design.terms[int(c)]))
+        if lin and tuple(lin) not in have and _has_input(design, lin):
+            have.add(tuple(lin))
+            out.append(lin)
+    return out
+
+
 def _simulation_estimate(design: Design, one_step, previous: tuple[list[int], np.ndarray] | None) -> np.ndarray:
     """Simulation-error estimate of a path model; starts: the one-step estimate, least squares, and the
     previous path model's simulation estimate on these columns (zero for new terms, so that a model one
@@ -464,14 +496,6 @@ def free_run_selection(
     scores = [scored[tuple(c)] for c in path if tuple(c) in scored]
     chosen = choose_on_path(scores, parsimony)
     warn_list = list(res.info.warnings)
-    if chosen is None:
-        msg = (f"{method}: the free run of every model on the path diverges on the validation data; "
-               "returning the significance choice")
-        warnings.warn(msg, SelectionWarning, stacklevel=4)
-        warn_list.append(msg)
-        cols = sig_cols
-    else:
-        cols = sorted(scores[chosen].cols)
 
     def score_off_path(variant: list[int]) -> PathScore | None:
         """The score of a model that may not be on the path (scored the same way; fresh warm starts)."""
@@ -481,6 +505,44 @@ def free_run_selection(
             warnings.simplefilter("ignore")
             return _score_on_folds(design, fold_list, fitters, variant, start, band, els_kw,
                                    [[] for _ in fold_list] if estimator == "simulation" else None)
+
+    fallback = None
+    if method != "none" and not _simulates(design, scores, chosen):  # "none": the whole set, as asked
+        # every path model with an input diverged, or the best one is an autonomous recursion or no better than
+        # the mean (measured: a 256-sample Cascaded Tanks record with a degree-3 polynomial set, whose cubic
+        # terms diverge on the validation record, returned z(n) = 0.079·z(n−1)², VAF 0 %): the linear parts of the
+        # path models extrapolate without the nonlinear terms' blow-up, so they are scored as well
+        linear = _linear_parts(design, path)
+        extra = [sc for sc in (score_off_path(v) for v in linear) if sc is not None]
+        pool = scores + extra
+        pick = choose_on_path(pool, parsimony)
+        taken = _simulates(design, pool, pick)
+        if taken:
+            scores, chosen = pool, pick
+        fallback = {"linear_models": len(linear), "scored": len(extra), "taken": bool(taken),
+                    "terms": [design.term_names[c] for c in pool[pick].cols] if taken else None}
+        scoring = "validation data" if source == "validation" else "held-out data"
+        if taken:
+            msg = (f"{method}: no model on the path simulates the {scoring} (those with an input diverge or fit "
+                   f"worse than its mean); returning the linear part of a path model, free-run VAF "
+                   f"{pool[pick].vaf:.1f} %")
+            warnings.warn(msg, SelectionWarning, stacklevel=4)
+            warn_list.append(msg)
+        else:
+            best = max((sc.vaf for sc in pool if not sc.diverged), default=-math.inf)
+            msg = (f"{method}: no model on the path (nor its linear part) simulates the {scoring} better than its mean "
+                   f"(best free-run VAF {best:.1f} %); the record may be too short for the candidate set, or "
+                   "the set may not extrapolate to the scoring data")
+            warnings.warn(msg, SelectionWarning, stacklevel=4)
+            warn_list.append(msg)
+    if chosen is None:
+        msg = (f"{method}: the free run of every model on the path diverges on the validation data; "
+               "returning the significance choice")
+        warnings.warn(msg, SelectionWarning, stacklevel=4)
+        warn_list.append(msg)
+        cols = sig_cols
+    else:
+        cols = sorted(scores[chosen].cols)
 
     noise_swap = None
     if chosen is not None and sig_noise:
@@ -527,6 +589,7 @@ def free_run_selection(
         "significance_terms": [design.term_names[c] for c in sig_cols],
         "noise_terms": noise_swap,
         "noise_check": noise_check,
+        "fallback": fallback,
     })
     if estimator == "auto" and chosen is not None:
         with warnings.catch_warnings():
