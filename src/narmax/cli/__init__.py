@@ -16,6 +16,7 @@ from __future__ import annotations
 import contextlib
 import importlib
 import signal
+import sys
 import threading
 import warnings
 from collections.abc import Iterator
@@ -201,4 +202,16 @@ def main(argv: list[str] | None = None) -> int:
     except (NarmaxError, OSError, MemoryError) as exc:
         click.echo(f"error: {_message(exc)}", err=True)
         return 2
+    except Exception as exc:
+        if not _numerical(exc):
+            raise
+        # a numerical failure the library did not turn into a NarmaxError: one line, not a traceback
+        click.echo(f"error: numerical failure ({type(exc).__name__}: {_message(exc)})", err=True)
+        return 2
     return 0
+
+
+def _numerical(exc: BaseException) -> bool:
+    """True for NumPy's LinAlgError and floating-point errors (without importing NumPy at start-up)."""
+    np = sys.modules.get("numpy")
+    return isinstance(exc, FloatingPointError) or (np is not None and isinstance(exc, np.linalg.LinAlgError))

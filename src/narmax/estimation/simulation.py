@@ -400,6 +400,19 @@ def _predicted_decrease(r: np.ndarray, qtr: np.ndarray, d: np.ndarray, step: np.
     return float(2.0 * qtr @ h - h @ h)
 
 
+def _usable_factor(s: np.ndarray, eps: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """:func:`_scaled_factor` of a sensitivity, or None when it is not finite or fails :func:`_check_identifiable`."""
+    with np.errstate(all="ignore"):
+        if not np.all(np.isfinite(s)):
+            return None
+    factor = _scaled_factor(s, eps)
+    try:
+        _check_identifiable(factor[1], [""] * factor[1].shape[0], n)
+    except RankDeficientError:
+        return None
+    return factor
+
+
 def _check_identifiable(r: np.ndarray, names: Sequence[str], n: int) -> None:
     """Raise unless the column-normalised sensitivity has full numerical rank (the rule of ``lstsq_qr``)."""
     diag = np.abs(np.diag(r))
@@ -556,15 +569,14 @@ def _levenberg_marquardt(
         x = step[cols.size :].reshape(len(recs), prob.lz)
         return cand, [st + x[i] for i, st in enumerate(states)]
 
-    while not converged and it < max_iter:
+    with np.errstate(all="ignore"):
+        finite = bool(np.all(np.isfinite(sens)))
+    factor = _scaled_factor(sens, eps) if finite else None
+    if factor is not None:
+        _check_identifiable(factor[1], names + state_names, n_rows)
+    while not converged and it < max_iter and factor is not None:  # None: the linearised free run is unstable
         it += 1
-        with np.errstate(all="ignore"):
-            finite = bool(np.all(np.isfinite(sens)))
-        if not finite:
-            break  # the linearised free run is unstable here: keep the estimate, not converged
-        d, r, qtr = _scaled_factor(sens, eps)
-        if it == 1:
-            _check_identifiable(r, names + state_names, n_rows)
+        d, r, qtr = factor
         rinv = scipy.linalg.solve_triangular(r, np.eye(r.shape[0]), check_finite=False)
         se = np.sqrt(np.einsum("ij,ij->i", rinv, rinv) * (cost / max(n_rows - n_par, 1))) / d
         gauss_newton = (rinv @ qtr) / d
@@ -585,17 +597,22 @@ def _levenberg_marquardt(
             predicted = _predicted_decrease(r, qtr, d, step)
             rho = (cost - c_new) / predicted if predicted > 0 else -1.0
             if np.isfinite(c_new) and c_new < cost and rho > 0:
-                accepted = True
-                lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
-                nu = 2.0
-                break
+                sens_new = prob.sensitivities(cand, t_new, cols, joint)
+                factor_new = _usable_factor(sens_new, e_new, n_rows)
+                if factor_new is not None:
+                    accepted = True
+                    lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+                    nu = 2.0
+                    break
+                # a lower cost where the sensitivity is not finite or loses rank (measured: F-16, 2,000 samples,
+                # a singular factor two steps later): the step is rejected like one that does not descend
             lam = min(lam * nu, 1e30)  # raise the damping faster after each failure (Nielsen)
             nu *= 2.0
         if not accepted:
             converged = True  # no descent left at any damping: a (local) minimum
             break
         theta, states, traj, eps, cost = cand, cand_states, t_new, e_new, c_new
-        sens = prob.sensitivities(theta, traj, cols, joint)
+        sens, factor = sens_new, factor_new
     stop = "converged" if converged else ("limit" if it >= max_iter else "unstable")
     return SimulationResult(
         columns=np.arange(len(terms)),
