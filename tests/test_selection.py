@@ -418,9 +418,19 @@ def test_stepwise_cycle_guard(monkeypatch, s3):
     real = sw.f_thresholds
     # an inconsistent pair of thresholds (F_out far above F_in) forces enter/leave cycling
     monkeypatch.setattr(sw, "f_thresholds", lambda a_in, a_out, n, p: (real(a_in, a_out, n, p)[0], 1e12))
-    with pytest.warns(SelectionWarning, match="cycling"):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
         res = select_structure(design, "stepwise")
-    assert res.info["stopped"] == "cycling"
+    # every removal fails F_out: removals that would revisit a model are skipped, inclusions take a candidate that
+    # leads to a new model, and the run ends (no entry left, cycling once every entry would revisit, or max_steps)
+    assert res.info["stopped"] in ("no candidate reaches F_in", "cycling", "max_steps")
+    assert res.info["removals_skipped"] >= 1
+    model: set[str] = set()
+    visited = [frozenset()]
+    for step in res.history:
+        model = (model | set(step.added)) - set(step.removed)
+        visited.append(frozenset(model))
+    assert len(visited) == len(set(visited))  # no model visited twice
 
 
 def test_speed_system_structure_is_its_narmax_form():

@@ -27,10 +27,16 @@ terms have entered.
 
 Cycling guard
 -------------
-Every model visited is remembered; if a change would return to a model seen before — a term
-entering and leaving over and over — the procedure stops at the current model with a
-:class:`~narmax.selection.SelectionWarning` naming the term.  ``max_steps`` (default
-``4 × candidates``) bounds the number of changes as a last resort.
+Every model visited is remembered and never visited again.  A removal that would return to a model
+seen before — typically a term that entered by F_in and fails F_out beside a near-collinear partner
+that entered before it, such as e(n−1) after tanh[e(n−1)] — is not made: the term stays and the
+inclusions go on (``details["removals_skipped"]`` counts them; a later removal to a new model can
+still take it out).  An inclusion whose best candidate would revisit a model takes the best candidate
+that would not, if it reaches F_in.  Only when every candidate reaching F_in would revisit a model does
+the procedure stop at the current model, with a :class:`~narmax.selection.SelectionWarning` naming the
+term.  (Stopping at the first revisit, as before, ended stepwise on 2,000 F-16 samples with the default
+additive set at z(n−1), tanh[e(n−1)], e(n−1): no input term, free-run VAF 0.6 %; now 21 terms,
+92.4 %.)  ``max_steps`` (default ``4 × candidates``) bounds the number of changes as a last resort.
 
 Options
 -------
@@ -234,12 +240,19 @@ def stepwise_method(
         )
 
     cycling = False
+    n_kept_on_revisit = 0
     while n_steps < max_steps and not cycling:
         # step 2: inclusion
         p = len(state.model)
         f_in_crit, _ = f_thresholds(lin, lout, n, p)
         fin = state.f_in() if p + 1 < n else np.full(design.p, np.nan)
         j = -1 if np.all(np.isnan(fin)) else int(np.nanargmax(fin))
+        if j >= 0 and fin[j] >= f_in_crit and frozenset([*state.model, j]) in seen:
+            # the best entry would revisit a model: the best one that does not, if it also reaches F_in
+            fresh = [c for c in np.argsort(-np.nan_to_num(fin, nan=-np.inf))
+                     if fin[c] >= f_in_crit and frozenset([*state.model, int(c)]) not in seen]
+            if fresh:
+                j = int(fresh[0])
         if j < 0 or not fin[j] >= f_in_crit:
             if not state.precise and state.model and fitter.noise_mask[state.model].any():
                 # re-take the stopping decision on a fully converged ELS fit
@@ -280,14 +293,12 @@ def stepwise_method(
             col = state.model[i]
             new = frozenset(c for c in state.model if c != col)
             if new in seen:
-                cycling = True
-                stopped = "cycling"
-                msg = (
-                    f"stepwise: term {names[col]!r} entered and left the model repeatedly "
-                    f"({moves.get(col, 0)} moves); cycling detected, stopped at the current model"
-                )
-                warnings.warn(msg, SelectionWarning, stacklevel=3)
-                warn_list.append(msg)
+                # the removal would return to a model already visited: a term that entered by F_in fails F_out
+                # beside a near-collinear partner that entered before it (e(n-1) after tanh[e(n-1)]).  It stays,
+                # and the inclusions go on (a later removal to a model not yet visited can still take it out);
+                # only an inclusion that revisits a model is a cycle.  Stopping here ended stepwise on 2,000
+                # F-16 samples at z(n-1), tanh[e(n-1)], e(n-1): no input term, free-run VAF 0.6 %.
+                n_kept_on_revisit += 1
                 break
             state.set_model([c for c in state.model if c != col])
             seen.add(new)
@@ -324,6 +335,7 @@ def stepwise_method(
             "n_tested": m,
             "stopped": stopped,
             "steps": n_steps,
+            "removals_skipped": n_kept_on_revisit,
             "els_iterations_total": int(state.iterations + (0 if fit is state.fit else fit.iterations)),
         },
     )
