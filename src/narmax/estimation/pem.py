@@ -370,8 +370,14 @@ def _gram(g: np.ndarray) -> np.ndarray:
 
 def _linearisation(gradient: _Gradient, theta: np.ndarray, eps: np.ndarray, names: list[str]):
     """(Ψ̃, lags, a, coefs, s, R) at ``theta`` (:func:`_scaled_cholesky` of the gradient's Gram), or None when the
-    gradient is not finite or its Gram is numerically singular — an unstable error filter 1/C at ``theta``."""
+    error filter 1/C at ``theta`` is unstable: its constant coefficients have a root on or outside the unit circle,
+    or the gradient is not finite or its Gram numerically singular."""
     g, lags, a, coefs = gradient(theta, eps)
+    if coefs is not None and coefs.size and float(np.max(np.abs(np.roots(np.r_[1.0, coefs])))) >= 1.0:
+        # the constant error filter 1/C (the plain lags e(n-k); bases of e enter pseudo-linearly) is unstable:
+        # its gradient grows without bound on a long record, however finite it is on this one (measured: F-16,
+        # stepwise, e(n-1) -0.906 beside tanh[e(n-1)] 0.958, root 1.001 — every candidate's score was NaN)
+        return None
     gram = _gram(g)
     if not np.all(np.isfinite(gram)):
         return None
