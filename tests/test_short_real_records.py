@@ -12,7 +12,7 @@ import pytest
 
 from narmax import Design, NarmaxRegressor, Record, parse_spec
 from narmax.estimation.pem import _Gradient, _linearisation
-from narmax.selection.free_run import PathScore, _has_input, _linear_parts, _simulates
+from narmax.selection.free_run import PathScore, _linear_parts, _simulates, has_input_term
 
 
 def _fit(ident: Record, valid: Record, **options) -> NarmaxRegressor:
@@ -44,7 +44,7 @@ def test_linear_parts_and_what_simulates():
     idx = {name: i for i, name in enumerate(design.term_names)}
     path = [sorted(idx[n] for n in ("1", "u(n)", "z(n-1)", "z(n-1)^2", "u(n)*z(n-1)")), [idx["z(n-1)^2"]]]
     assert _linear_parts(design, path) == [sorted(idx[n] for n in ("1", "u(n)", "z(n-1)"))]
-    assert _has_input(design, [idx["u(n)"]]) and not _has_input(design, [idx["z(n-1)^2"]])
+    assert has_input_term(design, [idx["u(n)"]]) and not has_input_term(design, [idx["z(n-1)^2"]])
     autonomous = PathScore([idx["z(n-1)^2"]], 1.0, 20.0, False, np.ones(1), "els")
     driven = PathScore([idx["u(n)"]], 1.0, 20.0, False, np.ones(1), "els")
     no_better = PathScore([idx["u(n)"]], 1.0, -0.1, False, np.ones(1), "els")
@@ -103,8 +103,10 @@ def test_tanks_short_record_significance_choice_that_diverges_is_replaced(tanks)
     # diverged on the identification input itself (13 terms, exit status 0)
     ident = Record(tanks.uEst.values[512:768, None], tanks.yEst.values[512:768])
     est = NarmaxRegressor(candidates="poly:nu=2,nz=2,ne=0,degree=3")
-    with pytest.warns(UserWarning, match="in-sample"):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
         est.fit(ident)
+    assert any("in-sample" in str(w.message) for w in caught)
     assert est.stability_.bounded and est.selection_.info.details["validation"] == "identification"
     assert est.model_.fit_metrics(ident)["free_run_vaf"] > 90.0
     plain = NarmaxRegressor(candidates="poly:nu=2,nz=2,ne=0,degree=3", select="significance")
@@ -121,3 +123,27 @@ def test_tanks_simulation_estimate_that_diverges_on_the_identification_data_is_n
     valid = Record(tanks.uVal.values[:, None], tanks.yVal.values)
     est = _fit(ident, valid)
     assert est.stability_.bounded and est.model_.fit_metrics(valid)["free_run_vaf"] > 85.0
+
+
+def test_f16_simulation_estimator_keeps_a_usable_sensitivity(f16):
+    # the Levenberg–Marquardt fit accepted a step to where the free-run sensitivity was singular and the next
+    # iteration raised numpy's LinAlgError("singular matrix") out of NarmaxRegressor.fit
+    seg, val = f16[9000:11000], f16[-4096:]
+    valid = Record(val[:, :2], val[:, 2])
+    est = _fit(Record(seg[:, :2], seg[:, 2]), valid, method_options={"estimator": "simulation"})
+    assert est.stability_.bounded and est.model_.fit_metrics(valid)["free_run_vaf"] > 90.0
+
+
+def test_cli_turns_a_numerical_failure_into_one_line(tmp_path, capsys, monkeypatch):
+    from narmax.cli import main
+
+    rng = np.random.default_rng(0)
+    pd.DataFrame({"u": rng.standard_normal(300), "y": rng.standard_normal(300)}).to_csv(tmp_path / "d.csv", index=False)
+
+    def broken(self, *args, **kwargs):
+        raise np.linalg.LinAlgError("singular matrix")
+
+    monkeypatch.setattr(NarmaxRegressor, "fit", broken)
+    assert main(["fit", str(tmp_path / "d.csv"), "--input", "u", "--output", "y"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["error: numerical failure (LinAlgError: singular matrix)"]

@@ -25,6 +25,7 @@ from .selection.free_run import (
     DEFAULT_VALIDATION,
     check_folds,
     check_holdout,
+    has_input_term,
     holdout_possible,
 )
 from .terms import Term
@@ -328,16 +329,20 @@ class NarmaxRegressor:
         self.n_samples_ = int(sum(r.n_samples for r in records))
         sel, model = select(**select_kw)
         stability = model.stability(user_records)
-        if self.select == "auto" and rule == "significance" and self.method != "none" and not stability.bounded:
+        driven = has_input_term(design, list(sel.selected))
+        if self.select == "auto" and rule == "significance" and self.method != "none" and not (
+                stability.bounded and driven):
             # too short for held-out scoring, and the significance choice's free run diverges on the data it was
-            # fitted to (measured: 256 samples of the Cascaded Tanks with a degree-3 polynomial set): choose on
-            # the method's path by the free run on the identification records themselves
+            # fitted to (measured: 256 samples of the Cascaded Tanks with a degree-3 polynomial set), or it has no
+            # input term (stepwise on 600 F-16 samples: z and e lags only): choose on the method's path by the
+            # free run on the identification records themselves
             sel_in, model_in = select(select="free_run", validation=records)
             stability_in = model_in.stability(user_records)
-            if stability_in.bounded:
+            if stability_in.bounded and (has_input_term(design, list(sel_in.selected)) or not driven):
                 sel_in.info.details["validation"] = "identification"
-                msg = ("the significance choice's free run diverges on the identification data, which is too short "
-                       "for held-out scoring; the model was chosen on the method's path by its free run on the "
+                why = "free run diverges on the identification data" if not stability.bounded else "has no input term"
+                msg = (f"the significance choice's {why}, and the data are too short for held-out "
+                       "scoring; the model was chosen on the method's path by its free run on the "
                        "identification data itself (in-sample)")
                 warnings.warn(msg, SelectionWarning, stacklevel=2)
                 sel_in.info.warnings = [*sel_in.info.warnings, msg]

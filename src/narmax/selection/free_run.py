@@ -79,6 +79,7 @@ __all__ = [
     "check_folds",
     "blocked_folds",
     "holdout_possible",
+    "has_input_term",
     "score_free_run",
     "choose_on_path",
     "free_run_selection",
@@ -310,7 +311,7 @@ def choose_on_path(scores: Sequence[PathScore], parsimony: float = PARSIMONY) ->
     return min(near, key=lambda i: (scores[i].size, scores[i].rmse, scores[i].n_terms))
 
 
-def _has_input(design: Design, cols: Sequence[int]) -> bool:
+def has_input_term(design: Design, cols: Sequence[int]) -> bool:
     """True when one of the terms involves an input (or the candidate set has no input terms at all)."""
     def with_input(c: int) -> bool:
         return any(sig.startswith("u") for sig in design.terms[c].signals)
@@ -319,7 +320,7 @@ def _has_input(design: Design, cols: Sequence[int]) -> bool:
 
 def _simulates(design: Design, scores: Sequence[PathScore], i: int | None) -> bool:
     """True when model ``i`` is bounded, depends on an input, and simulates better than the scoring data's mean."""
-    return i is not None and not scores[i].diverged and scores[i].vaf > 0.0 and _has_input(design, scores[i].cols)
+    return i is not None and not scores[i].diverged and scores[i].vaf > 0.0 and has_input_term(design, scores[i].cols)
 
 
 def _is_linear(term: Term) -> bool:
@@ -335,7 +336,7 @@ def _linear_parts(design: Design, path: Sequence[Sequence[int]]) -> list[list[in
     out: list[list[int]] = []
     for cols in sorted(path, key=len, reverse=True):
         lin = sorted(int(c) for c in cols if _is_linear(design.terms[int(c)]))
-        if lin and tuple(lin) not in have and _has_input(design, lin):
+        if lin and tuple(lin) not in have and has_input_term(design, lin):
             have.add(tuple(lin))
             out.append(lin)
     return out
