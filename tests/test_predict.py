@@ -161,3 +161,23 @@ def test_not_a_model_file(fitted, capsys):
     code, _, err = run(["predict", fitted / "junk.json", fitted / "new1.csv", "--input", "force", "--out",
                         fitted / "never.csv"], capsys)
     assert code == 2 and "not a narmax model file" in err and not (fitted / "never.csv").exists()
+
+
+def test_a_diverging_prediction_is_named(tmp_path, capsys):
+    # z(n) = 0.5 z(n-1) + 0.2 z(n-1)^2 + u(n-1) is bounded for small inputs and runs away for large ones
+    model = narmax.NarmaxModel(narmax.parse_terms(["z(n-1)", "z(n-1)^2", "u(n-1)"]), np.array([0.5, 0.2, 1.0]))
+    model.save(tmp_path / "m.json")
+    rng = np.random.default_rng(0)
+    for name, scale in (("small", 0.1), ("large", 3.0)):
+        u = scale * rng.standard_normal(300)
+        z = np.zeros(300)
+        for k in range(1, 300):
+            z[k] = 0.5 * z[k - 1] + u[k - 1]  # measured: the linear part only
+        pd.DataFrame({"u": u, "y": z}).to_csv(tmp_path / f"{name}.csv", index=False)
+    code, _, err = run(["predict", tmp_path / "m.json", tmp_path / "small.csv", tmp_path / "large.csv", "--input", "u",
+                        "--output", "y", "--initial", "measured", "--out", tmp_path / "p.csv", "--json",
+                        tmp_path / "p.json"], capsys)
+    assert code == 0
+    res = json.loads((tmp_path / "p.json").read_text())
+    assert len(res["warnings"]) == 1 and "large.csv" in res["warnings"][0] and "diverges" in res["warnings"][0]
+    assert err.count("warning:") == 1 and "large.csv" in err

@@ -9,7 +9,7 @@ import click
 
 from .data_options import DataOptions, data_options
 from .model_data import load_model, load_records
-from .output import Outputs, figure_suffixes
+from .output import Outputs, echo_warnings, figure_suffixes
 
 __all__ = ["predict"]
 
@@ -56,10 +56,15 @@ def predict(model_path: str, paths: tuple[str, ...], data: DataOptions, mode: st
             if r.n_samples - model.max_lag < 2:
                 raise click.ClickException(f"DATA {path!r} leaves {r.n_samples - model.max_lag} sample(s) after the "
                                            f"model's warm-up of {model.max_lag}: too short to score")
-    frame, predictions = _prediction_table(model, records, kind, how, has_output)
-    result = _metrics(model, paths, records, kind, how, model_path) if has_output else None
+    import numpy as np
+
+    with np.errstate(all="ignore"):  # a diverging prediction is named once below, not by numpy's overflow warnings
+        frame, predictions = _prediction_table(model, records, kind, how, has_output)
+        result = _metrics(model, paths, records, kind, how, model_path) if has_output else None
     for line in _summary_lines(result, paths):
         click.echo(line)
+    if result is not None:
+        echo_warnings(result["warnings"])
     fig = _figure(model, records, predictions, kind, paths, has_output) if plot_path else None
     with outputs:
         outputs.text("--out", frame.to_csv(index=False))
@@ -103,12 +108,20 @@ def _metrics(model: Any, paths: tuple[str, ...], records: list[Any], kind: str, 
     import numpy as np
 
     from .._version import __version__
+    from ..metrics import free_run_band, leaves_band
 
     per_record = []
+    warnings: list[str] = []
     squares, count = 0.0, 0
     for path, r in zip(paths, records, strict=True):
         pred = model.evaluate(r, initial=how)
-        err = r.z - (pred.free_run if kind == "free_run" else pred.one_step)
+        predicted = pred.free_run if kind == "free_run" else pred.one_step
+        # a diverging prediction shows as -inf % or an enormous RMSE; name where it leaves the band
+        where = leaves_band(predicted[model.max_lag:], free_run_band([r.z]))
+        if where is not None:
+            warnings.append(f"the {kind.replace('_', '-')} prediction of {path!r} diverges: it leaves the bounded band "
+                            f"of the measured output at sample {where + model.max_lag}")
+        err = r.z - predicted
         err = err[np.isfinite(err)]
         squares, count = squares + float(err @ err), count + err.size
         per_record.append({"file": path, "n_samples": r.n_samples, "fit": pred.fit(),
@@ -118,7 +131,7 @@ def _metrics(model: Any, paths: tuple[str, ...], records: list[Any], kind: str, 
             "n_records": len(records), "fit": model.fit_metrics(records, initial=how),
             "rmse": float(np.sqrt(squares / count)),
             "residual_tests": _tests_json(model.residual_tests(records)), "records": per_record,
-            "narmax_version": __version__}
+            "warnings": warnings, "narmax_version": __version__}
 
 
 def _summary_lines(result: dict[str, Any] | None, paths: tuple[str, ...]) -> list[str]:
