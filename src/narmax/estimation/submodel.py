@@ -379,6 +379,7 @@ class SubsetFitter:
         warn: bool = True,
         pem_step_tol: float | None = None,
         pem_extrapolate: bool = False,
+        pem_full_steps: int | None = None,
     ) -> SubModelFit:
         """Estimate the sub-model ``cols`` with the fitter's estimator (least squares without noise terms).
 
@@ -409,6 +410,9 @@ class SubsetFitter:
         pem_extrapolate : bool, default False
             A prediction-error fit extrapolates linearly converging steps (screening fits;
             :func:`~narmax.estimation.pem.pem_fit`).
+        pem_full_steps : int, optional
+            Once the fitter estimates by prediction error: at most this many Gauss–Newton steps on all rows
+            (:meth:`prediction_error`; screening fits).
 
         Returns
         -------
@@ -425,7 +429,8 @@ class SubsetFitter:
                 fit = self.ls(cols, fit.residuals, extra)  # same θ; noise candidates from its residuals
             return fit
         if self.use_pem:
-            return self.prediction_error(cols, start, initial_errors, max_iter, pem_step_tol, pem_extrapolate)
+            return self.prediction_error(cols, start, initial_errors, max_iter, pem_step_tol, pem_extrapolate,
+                                         pem_full_steps)
         if self.estimator == "auto" and start is None and initial_errors is None and not extra:
             # a cold "auto" fit is the same computation in every fitter of this design: share it
             key = ("auto", self.residual_mode, tuple(int(c) for c in cols), max_iter, tol, pem_step_tol,
@@ -497,6 +502,7 @@ class SubsetFitter:
         max_iter: int = 50,
         step_tol: float | None = None,
         extrapolate: bool = False,
+        full_steps: int | None = None,
     ) -> PemFit:
         """Prediction-error fit of ``cols``, started from ``start`` (its θ on the common columns).
 
@@ -528,6 +534,13 @@ class SubsetFitter:
             :data:`~narmax.estimation.pem.PEM_STEP_TOL`).
         extrapolate : bool, default False
             Extrapolate linearly converging Gauss–Newton steps (:func:`~narmax.estimation.pem.pem_fit`).
+        full_steps : int, optional
+            On data long enough for the coarse rows (at least 4 × :data:`COARSE_ROWS`): at most this many
+            Gauss–Newton steps on all rows, the coarse fit of a model with new terms still run to its test.  For
+            stepwise's screening fits, whose stopping decision is re-taken on a converged fit.  Measured paired on
+            the study's realizations (docs/montecarlo.md §2): the same terms in every N = 80,000 realization of
+            the sample with 18 % less stepwise CPU; on shorter data, without the coarse rows, the cap changed 32
+            of 180 choices (exact 6 times lost, twice gained), so it does not act there.
 
         Returns
         -------
@@ -538,6 +551,10 @@ class SubsetFitter:
         opts = {"max_iter": iters, "step_tol": PEM_STEP_TOL if step_tol is None else float(step_tol)}
         if extrapolate:
             opts["extrapolate"] = True
+        full_opts = opts
+        if full_steps is not None and self._coarse_fitter() is not None:
+            iters = min(iters, int(full_steps))
+            full_opts = dict(opts, max_iter=iters)
         keep = self.pem_rows()
         theta0 = None if start is None else start.pem_start(cols)
         if theta0 is not None:
@@ -553,7 +570,8 @@ class SubsetFitter:
                 # a new term starts at zero, possibly far from its estimate (a new noise lag moves the
                 # whole noise model): find the way on the coarse rows first
                 theta0 = self._coarse_start(cols, theta0, opts)
-            return self.cache.put(self.design, warm_key, pem_fit(self, cols, theta0, keep=keep, **opts), warm=True)
+            return self.cache.put(self.design, warm_key, pem_fit(self, cols, theta0, keep=keep, **full_opts),
+                                  warm=True)
         key = ("pem", self.residual_mode, tuple(int(c) for c in cols), iters, opts["step_tol"], extrapolate,
                None if start is None else (tuple(int(c) for c in start.cols), start.theta.tobytes()),
                None if initial_errors is None else hashlib.sha1(np.asarray(initial_errors).tobytes()).digest())
@@ -567,7 +585,7 @@ class SubsetFitter:
             theta0 = (self.ls(cols, initial_errors) if initial_errors is not None else self.ls(proc)).theta_on(cols)
         theta0 = self._coarse_start(cols, theta0, opts)
         self.n_pem += 1
-        return self.cache.put(self.design, key, pem_fit(self, cols, theta0, keep=keep, **opts))
+        return self.cache.put(self.design, key, pem_fit(self, cols, theta0, keep=keep, **full_opts))
 
     def _coarse_start(self, cols: np.ndarray, theta0: np.ndarray, opts: dict) -> np.ndarray:
         """``theta0`` refined by a prediction-error fit on the coarse rows (unchanged for short data or on failure)."""

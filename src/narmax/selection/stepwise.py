@@ -102,6 +102,11 @@ LOOSE_PEM_STEP_TOL = 0.5
 """Convergence test (standard errors per Gauss–Newton step) of an intermediate stepwise model's
 prediction-error fit; the stopping decision is re-taken on a fit converged to the full tolerance."""
 
+SCREEN_FULL_STEPS = 2
+"""At most this many Gauss–Newton steps on all rows for an intermediate stepwise model's prediction-error fit
+(from the previous model's estimate, or from the coarse rows' fit on long data): the F_in / F_out decisions
+between two changes need the fit near its minimum, not at it (see docs/montecarlo.md, issue 15)."""
+
 
 class _State:
     """Current stepwise model and its ELS fit, which also carries every other candidate compressed.
@@ -136,8 +141,8 @@ class _State:
             # a prediction-error fit is not capped (two Gauss–Newton steps can leave it tens of SE
             # off) but converged to a screening tolerance in standard errors
             # with the steps of a linearly converging Gauss–Newton run extrapolated (fewer passes, same fixed point)
-            opts = (dict(self.full, pem_step_tol=LOOSE_PEM_STEP_TOL, pem_extrapolate=True) if self.fitter.use_pem
-                    else self.loose)
+            opts = (dict(self.full, pem_step_tol=LOOSE_PEM_STEP_TOL, pem_extrapolate=True,
+                         pem_full_steps=SCREEN_FULL_STEPS) if self.fitter.use_pem else self.loose)
             fit = self.fitter.els(self.model, initial_errors=self.eps, start=start, extra=others, **opts)
             self.iterations += fit.iterations
         self.fit = fit
