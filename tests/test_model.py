@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 
 import numpy as np
 import pytest
 
-from narmax import DataError, NarmaxModel, NarmaxRegressor, ParameterError, Record, register_basis
+from narmax import DataError, NarmaxModel, NarmaxRegressor, ParameterError, Record, parse_terms, register_basis
 from narmax.systems.benchmarks import get_system
 
 TERMS = ["1", "z(n-1)", "z(n-2)^2", "u(n)", "u(n-1)*z(n-1)", "tanh[z(n-2),0.5]", "tanh[u(n-1)]",
@@ -220,3 +221,20 @@ def test_one_step_figures_leave_out_the_start_up_of_the_error_recursion():
     assert fit["one_step_vaf"] > vaf(z[1:], pred.one_step[1:]) + 5.0  # the start-up did dominate
     no_noise = NarmaxModel(terms[:2], np.array([0.98, 1.0]))
     assert no_noise.one_step_burn_in() == 0 and no_noise.fit_metrics((u, z))["one_step_skipped"] == 0
+
+
+def test_a_recursion_that_diverges_to_nan_scores_minus_infinity():
+    # inf − inf turns a diverging recursion into NaN, and NaN marks the samples that are not scored: when the
+    # one-step predictor blew up inside the error recursion's start-up (left out of the one-step figures), every
+    # scored sample was NaN and the figure came out nan, with numpy warnings, instead of -inf
+    rng = np.random.default_rng(0)
+    u = rng.standard_normal(4000)
+    z = np.convolve(u, [0.0, 1.0, 0.5])[:4000] + 0.5 * rng.standard_normal(4000)
+    one = NarmaxModel(parse_terms(["u(n-1)", "e(n-1)", "e(n-1)^2", "e(n-2)^2"]), np.array([1.0, 0.99, 3.0, -3.0]))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # and no numpy RuntimeWarning on the way
+        ev = one.evaluate(Record(u, z), initial="measured")
+        fit = ev.fit()
+    scored = ev.one_step[ev.one_step_scored]
+    assert np.isnan(scored).all()  # the case: nothing finite left among the scored samples
+    assert fit["one_step_vaf"] == -np.inf and fit["one_step_nrmse_fit"] == -np.inf

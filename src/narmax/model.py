@@ -75,7 +75,17 @@ class Prediction:
             ``one_step_skipped`` (further samples left out of the one-step figures: the start-up of the
             error recursion of a model with noise terms).
         """
+        # a NaN past the warm-up (or among the scored samples) is a recursion that diverged (inf − inf), not a
+        # sample left out: it counts as diverged (−inf); ignoring it scored only the samples before the divergence
+        # (the free run needs no such rule: it diverges through inf, which the figures already count)
         one_step = self.one_step
+        with np.errstate(invalid="ignore"):
+            if self.one_step_scored is not None:
+                diverged = not np.all(np.isfinite(one_step[self.one_step_scored]))
+            else:
+                diverged = int(np.count_nonzero(np.isnan(one_step))) > int(self.skipped)
+        if diverged:
+            one_step = np.where(np.isnan(one_step), np.inf, one_step)
         extra = 0
         if self.one_step_scored is not None:
             one_step = np.where(self.one_step_scored, one_step, np.nan)
