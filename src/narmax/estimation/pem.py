@@ -368,6 +368,26 @@ def _gram(g: np.ndarray) -> np.ndarray:
         return g.T @ g
 
 
+def _halved_step(errors: _ErrorRecursion, theta: np.ndarray, delta: np.ndarray, v: float, mu: float,
+                 below_test: bool) -> tuple[bool, float, np.ndarray | None, np.ndarray | None, float]:
+    """The first of the steps μδ, μδ/2, … (down to δ/1024) whose energy is not above ``v``:
+    ``(found, μ, θ + μδ, its errors, its energy)``.
+
+    ``below_test``: the full step is below the convergence test, and so is every shorter one, so only the first is
+    tried — at the minimum, rounding decides whether a step of a few hundredths of a standard error lowers the
+    energy, and halving ten times to find out cost ten error recursions.
+    """
+    while mu >= 1.0 / 1024:
+        cand = theta + mu * delta
+        e_new, v_new = errors(cand)
+        if v_new <= v:
+            return True, mu, cand, e_new, v_new
+        if below_test:
+            break
+        mu *= 0.5
+    return False, mu, None, None, np.inf
+
+
 def _linearisation(gradient: _Gradient, theta: np.ndarray, eps: np.ndarray, names: list[str]):
     """(Ψ̃, lags, a, coefs, s, R) at ``theta`` (:func:`_scaled_cholesky` of the gradient's Gram), or None when the
     error filter 1/C at ``theta`` is unstable: its constant coefficients have a root on or outside the unit circle,
@@ -649,18 +669,8 @@ def pem_fit(
                 accepted, mu = True, factor
             else:
                 relax = 1.0
-        while not accepted and mu >= 1.0 / 1024:
-            cand = theta + mu * delta
-            e_new, v_new = errors(cand)
-            if v_new <= v:
-                accepted = True
-                break
-            if full_size < step_tol:
-                # every shorter step is below the convergence test too: the estimate is converged where it is
-                # (at the minimum, rounding decides whether a step of a few hundredths of a standard error
-                # lowers the energy; halving ten times to find out cost ten error recursions)
-                break
-            mu *= 0.5
+        if not accepted:
+            accepted, mu, cand, e_new, v_new = _halved_step(errors, theta, delta, v, mu, full_size < step_tol)
         lin = None
         unstable = False
         while accepted and float(np.max(np.abs(mu * z))) >= step_tol:
@@ -670,15 +680,8 @@ def pem_fit(
             # the energy is lower but the error filter is unstable there (the gradient explodes, its columns
             # collapse onto the growing mode; on a short record the energy stays finite): not an admissible
             # predictor, so shorter steps toward it
-            unstable, accepted = True, False
-            mu *= 0.5
-            while mu >= 1.0 / 1024:
-                cand = theta + mu * delta
-                e_new, v_new = errors(cand)
-                if v_new <= v:
-                    accepted = True
-                    break
-                mu *= 0.5
+            unstable = True
+            accepted, mu, cand, e_new, v_new = _halved_step(errors, theta, delta, v, 0.5 * mu, False)
         if not accepted:
             # no descent left at this resolution: a (local) minimum, unless only unstable steps lowered it
             converged = not unstable

@@ -406,18 +406,22 @@ def _usable_factor(s: np.ndarray, eps: np.ndarray, n: int) -> tuple[np.ndarray, 
         if not np.all(np.isfinite(s)):
             return None
     factor = _scaled_factor(s, eps)
-    try:
-        _check_identifiable(factor[1], [""] * factor[1].shape[0], n)
-    except RankDeficientError:
-        return None
-    return factor
+    return None if _unidentified(factor[1], n) is not None else factor
+
+
+def _unidentified(r: np.ndarray, n: int) -> int | None:
+    """The column whose sensitivity is (nearly) a combination of the others' (the rank rule of ``lstsq_qr`` on the
+    column-normalised factor ``r``), or None at full numerical rank."""
+    diag = np.abs(np.diag(r))
+    if diag.size and (not np.all(np.isfinite(diag)) or np.min(diag) <= max(n, diag.size) * _EPS * np.max(diag)):
+        return int(np.argmin(np.where(np.isfinite(diag), diag, -1.0)))
+    return None
 
 
 def _check_identifiable(r: np.ndarray, names: Sequence[str], n: int) -> None:
-    """Raise unless the column-normalised sensitivity has full numerical rank (the rule of ``lstsq_qr``)."""
-    diag = np.abs(np.diag(r))
-    if diag.size and (not np.all(np.isfinite(diag)) or np.min(diag) <= max(n, diag.size) * _EPS * np.max(diag)):
-        j = int(np.argmin(np.where(np.isfinite(diag), diag, -1.0)))
+    """Raise unless the column-normalised sensitivity has full numerical rank (:func:`_unidentified`)."""
+    j = _unidentified(r, n)
+    if j is not None:
         raise RankDeficientError(
             f"the free run does not identify {names[j]!r}: its sensitivity is (nearly) a combination of the "
             f"others'", [names[j]]

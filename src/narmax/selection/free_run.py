@@ -498,6 +498,10 @@ def free_run_selection(
     chosen = choose_on_path(scores, parsimony)
     warn_list = list(res.info.warnings)
 
+    def warn(msg: str) -> None:
+        warnings.warn(msg, SelectionWarning, stacklevel=5)
+        warn_list.append(msg)
+
     def score_off_path(variant: list[int]) -> PathScore | None:
         """The score of a model that may not be on the path (scored the same way; fresh warm starts)."""
         if tuple(variant) in scored:
@@ -527,20 +531,17 @@ def free_run_selection(
             msg = (f"{method}: no model on the path simulates the {scoring} (those with an input diverge or fit "
                    f"worse than its mean); returning the linear part of a path model, free-run VAF "
                    f"{pool[pick].vaf:.1f} %")
-            warnings.warn(msg, SelectionWarning, stacklevel=4)
-            warn_list.append(msg)
+            warn(msg)
         else:
             best = max((sc.vaf for sc in pool if not sc.diverged), default=-math.inf)
             msg = (f"{method}: no model on the path (nor its linear part) simulates the {scoring} better than its mean "
                    f"(best free-run VAF {best:.1f} %); the record may be too short for the candidate set, or "
                    "the set may not extrapolate to the scoring data")
-            warnings.warn(msg, SelectionWarning, stacklevel=4)
-            warn_list.append(msg)
+            warn(msg)
     if chosen is None:
         msg = (f"{method}: the free run of every model on the path diverges on the validation data; "
                "returning the significance choice")
-        warnings.warn(msg, SelectionWarning, stacklevel=4)
-        warn_list.append(msg)
+        warn(msg)
         cols = sig_cols
     else:
         cols = sorted(scores[chosen].cols)
