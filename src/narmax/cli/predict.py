@@ -108,7 +108,7 @@ def _metrics(model: Any, paths: tuple[str, ...], records: list[Any], kind: str, 
     import numpy as np
 
     from .._version import __version__
-    from ..metrics import free_run_band, leaves_band
+    from ..metrics import Stability
 
     per_record = []
     warnings: list[str] = []
@@ -117,10 +117,10 @@ def _metrics(model: Any, paths: tuple[str, ...], records: list[Any], kind: str, 
         pred = model.evaluate(r, initial=how)
         predicted = pred.free_run if kind == "free_run" else pred.one_step
         # a diverging prediction shows as -inf % or an enormous RMSE; name where it leaves the band
-        where = leaves_band(predicted[model.max_lag:], free_run_band([r.z]))
+        where = Stability.of([predicted], [r.z], [model.max_lag]).sample
         if where is not None:
             warnings.append(f"the {kind.replace('_', '-')} prediction of {path!r} diverges: it leaves the bounded band "
-                            f"of the measured output at sample {where + model.max_lag}")
+                            f"of the measured output at sample {where}")
         err = r.z - predicted
         err = err[np.isfinite(err)]
         squares, count = squares + float(err @ err), count + err.size

@@ -34,7 +34,7 @@ from ..data import Record
 from ..errors import NarmaxError, ParameterError
 from ..estimation import FitCache, check_alpha
 from ..estimation.simulation import simulation_refit
-from ..metrics import free_run_band, leaves_band
+from ..metrics import Stability
 from ..parallel import single_threaded_blas
 from ..recursion import free_run_record
 from ..regressors import Design
@@ -209,12 +209,12 @@ def select_structure(
 
 def _leaves_band(design: Design, fit: Any) -> bool:
     """True when the free run of ``fit`` on the design's records, started from the measured outputs, leaves the
-    bounded band (:func:`narmax.metrics.free_run_band`; what ``NarmaxModel.stability`` reports)."""
+    bounded band (:meth:`narmax.metrics.Stability.of`, as ``NarmaxModel.stability`` reports it)."""
     terms = [design.terms[int(c)] for c in fit.columns]
-    band = free_run_band([r.z for r in design.records])
+    records = design.records
     with np.errstate(all="ignore"):
-        return any(leaves_band(free_run_record(terms, fit.theta, r, design.max_lag)[design.max_lag:], band)
-                   is not None for r in design.records)
+        runs = [free_run_record(terms, fit.theta, r, design.max_lag) for r in records]
+    return not Stability.of(runs, [r.z for r in records], [design.max_lag] * len(records)).bounded
 
 
 def _simulation_estimate(
