@@ -114,7 +114,12 @@ def test_joint_initial_state_and_several_records():
         assert np.all(np.isfinite(y[2:]))
 
 
-def test_noise_terms_are_held_and_keep_the_start_covariance():
+def test_noise_terms_are_re_estimated_for_the_new_process_part():
+    """The noise coefficients are held during the free-run fit, then re-estimated by prediction error with the
+    process part held: for one e(n-1), the MA(1) coefficient of w = z − Ψ_p θ_p, pinned against statsmodels'
+    ARIMA(0, 0, 1)."""
+    from statsmodels.tsa.arima.model import ARIMA
+
     rec, names, truth = _oe_system(1500, 3)
     terms = [*names, "e(n-1)"]
     design = Design([Term.parse(t) for t in terms], [rec])
@@ -122,8 +127,18 @@ def test_noise_terms_are_held_and_keep_the_start_covariance():
     res = extended_least_squares(design, estimator="simulation")
     assert isinstance(res, SimulationResult) and res.estimator == "simulation"
     assert res.start_estimator == one_step.estimator
-    assert res.theta[-1] == one_step.theta[-1] and not res.free[-1]
-    np.testing.assert_allclose(res.bse[-1], one_step.bse[-1], rtol=1e-12)
+    assert not res.free[-1] and res.noise_refit
+    proc = design.matrix(None, np.arange(len(names))) @ res.theta[:-1]
+    w = design.target - proc
+    ma = ARIMA(w, order=(0, 0, 1), trend="n").fit()
+    se = res.bse[-1]
+    assert 0 < se < 0.1
+    assert abs(res.theta[-1] - ma.params[0]) < 0.2 * se
+    np.testing.assert_allclose(se, ma.bse[0], rtol=0.1)
+    # the process part is the free-run estimate (the noise term is zero in the free run; the refit has a second,
+    # least-squares start, so the two agree to the convergence test, not to the bit)
+    ref = simulation_fit(terms, [rec], one_step.theta)
+    assert np.all(np.abs(res.theta[:-1] - ref.theta[:-1]) < 0.05 * res.bse[:-1])
 
 
 def test_a_diverging_start_is_a_one_line_error_naming_the_sample():

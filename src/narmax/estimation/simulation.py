@@ -25,7 +25,9 @@ Steps whose free run leaves the bounded band (:func:`narmax.metrics.free_run_ban
 rejected (the damping is raised until a step stays bounded or no descent is left); a start whose free
 run already leaves it is an error (:class:`~narmax.errors.SimulationDivergenceError`) naming the record
 and sample.  Noise terms are evaluated at e = 0 in the free run (most vanish); their coefficients are
-held at the start's values (with the start's covariance), which keeps the model's one-step predictor.
+held at the start's values during the fit.  :func:`simulation_refit` then re-estimates them by prediction
+error for the new process part (:func:`noise_refit`), so that the model's one-step predictor is that of its
+process part, not of the one-step estimate's.
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ import numpy as np
 import scipy.linalg
 
 from ..data import Record, as_records
-from ..errors import DataError, ParameterError, RankDeficientError, SimulationDivergenceError
+from ..errors import DataError, NarmaxError, ParameterError, RankDeficientError, SimulationDivergenceError
 from ..metrics import free_run_band, leaves_band
 from ..parallel import single_threaded_blas
 from ..recursion import Recursion, output_lag
@@ -59,6 +61,7 @@ __all__ = [
     "FreeRunProblem",
     "simulation_fit",
     "simulation_refit",
+    "noise_refit",
     "estimate_initial_state",
     "check_initial",
 ]
@@ -125,7 +128,8 @@ class SimulationResult(ResultStatistics):
     terms : list of Term
         The terms, in the order of ``theta``.
     theta : ndarray
-        Coefficients (noise terms: held at the start's values).
+        Coefficients (noise terms: held at the start's values during the fit; :func:`simulation_refit` then
+        re-estimates them for the new process part, ``noise_refit``).
     free : ndarray of bool
         Which coefficients were estimated (the process terms).
     residuals : ndarray
@@ -157,6 +161,9 @@ class SimulationResult(ResultStatistics):
         Which start the estimate came from (0: the given one; see ``alternatives`` of :func:`simulation_fit`).
     one_step_iterations : int
         Iterations of that start (ELS refits or Gauss–Newton steps).
+    noise_refit : bool
+        The noise coefficients were re-estimated by prediction error with the process part held
+        (:func:`noise_refit`; their covariance is then that fit's, in ``start_covariance``).
     stop : {"converged", "limit", "unstable"}
         Why the iteration ended: the convergence test held (or no descent was left), the iteration limit,
         or a linearised free run that is not finite.
@@ -185,6 +192,7 @@ class SimulationResult(ResultStatistics):
     one_step_iterations: int = 0
     stop: str = "converged"
     estimator: str = "simulation"
+    noise_refit: bool = False
 
     excluded_rows = 0
     """Every simulated row is in the criterion."""
@@ -680,6 +688,15 @@ def simulation_refit(
             alternatives.append(alt)
     res = simulation_fit(terms, design.records, fit.theta, start=design.max_lag, initial=initial,
                          max_iter=max_iter, start_covariance=cov, columns=cols, alternatives=alternatives)
+    refit = noise_refit(design, cols, res.theta)
+    if refit is not None:
+        held = np.flatnonzero(~res.free)
+        res.theta = res.theta.copy()
+        res.theta[held] = refit[0]
+        start_cov = np.full((cols.size, cols.size), np.nan) if cov is None else np.array(cov, dtype=float)
+        start_cov[np.ix_(held, held)] = refit[1]
+        res.start_covariance = start_cov
+        res.noise_refit = True
     res.start_estimator = fit.estimator
     res.one_step_iterations = int(fit.iterations) + int(fit.pem_iterations)
     if warn and not res.converged:
@@ -687,6 +704,50 @@ def simulation_refit(
                if res.stop == "unstable" else f"did not converge in {max_iter} Levenberg-Marquardt iterations")
         warnings.warn(f"simulation-error estimation {why}", ConvergenceWarning, stacklevel=2)
     return res
+
+
+def noise_refit(design: Design, cols: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """The noise coefficients of the sub-model ``cols`` re-estimated by prediction error with its process
+    coefficients held at ``theta``: ``(coefficients, covariance)`` in the order of the noise columns, or None.
+
+    A simulation-error estimate moves the process part away from the one-step estimate that its noise
+    coefficients were fitted beside; kept as they were, the pair's one-step predictor can diverge (measured:
+    FROLS on 2,000 F-16 samples, ``e(n-1)`` −203.5 beside ``tanh[e(n-1)]`` +203.7, a stable error filter for
+    small errors and an unstable one — root 203 — for large ones: one-step VAF −inf on the validation record
+    beside a free-run VAF of 94.5 %).  The noise model is fitted to the one-step residuals of the held process
+    part, w = z − Ψ_p θ_p, as ``w(n) = Σ θ_j ψ_j(e) + e(n)`` by :func:`~narmax.estimation.pem.pem_fit` from the
+    held coefficients (or from none, whichever has the lower energy), so its error filter is admissible.
+    None when the sub-model has no noise term, a noise term involves another signal than e (its regressor
+    would change with w), or the fit fails.
+    """
+    from .pem import burn_in_mask, pem_fit  # noqa: PLC0415 - the estimation modules import this one
+    from .submodel import SubsetFitter  # noqa: PLC0415
+
+    cols = np.asarray(cols, dtype=int)
+    noise = design.noise_mask[cols]
+    if not noise.any() or any(not design.terms[int(c)].signals <= {"e"} for c in cols[noise]):
+        return None
+    proc = cols[~noise]
+    with np.errstate(all="ignore"):
+        part = design.matrix(None, proc) @ theta[~noise] if proc.size else np.zeros(design.n_rows)
+    if not np.all(np.isfinite(part)):
+        return None
+    records = []
+    for r, lo, hi in zip(design.records, design.offsets[:-1], design.offsets[1:], strict=True):
+        w = np.zeros(r.n_samples)
+        w[design.max_lag :] = r.z[design.max_lag :] - part[lo:hi]
+        records.append(Record(r.u, w))
+    terms = [design.terms[int(c)] for c in cols[noise]]
+    residual_design = Design(terms, records, max_lag=design.max_lag)
+    fitter = SubsetFitter(residual_design, estimator="pem")
+    every = np.arange(len(terms))
+    start = np.asarray(theta, dtype=float)[noise]
+    try:
+        with np.errstate(all="ignore"):
+            fit = pem_fit(fitter, every, start, keep=burn_in_mask(residual_design, every, start))
+    except (NarmaxError, np.linalg.LinAlgError):
+        return None
+    return fit.theta, fit.sigma2 * fit.unscaled_covariance()
 
 
 def estimate_initial_state(
