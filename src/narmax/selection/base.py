@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import functools
 import time
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
@@ -33,6 +34,7 @@ import numpy as np
 from ..data import Record
 from ..errors import NarmaxError, ParameterError
 from ..estimation import FitCache, check_alpha
+from ..estimation.error_filter import constant_filter
 from ..estimation.simulation import simulation_refit
 from ..metrics import Stability
 from ..parallel import single_threaded_blas
@@ -41,7 +43,7 @@ from ..regressors import Design
 from ..terms import Term
 from .free_run import PARSIMONY, check_folds, check_holdout, check_select, free_run_selection
 from .registry import _METHODS, get_method, method_names, register_method  # noqa: F401  (_METHODS: re-exported)
-from .results import SelectionResult, t_intervals
+from .results import SelectionResult, SelectionWarning, t_intervals
 
 __all__ = [
     "SelectionResult",
@@ -190,6 +192,7 @@ def select_structure(
                                        "outputs) leaves the bounded band")
                 else:
                     result = _simulation_estimate(design, result, alpha, fit)
+    _warn_unstable_error_filter(design, result, method)
     result.info.elapsed_s = time.perf_counter() - t0
     if result.term_names is None:
         result.term_names = [str(design.terms[int(i)]) for i in result.selected]
@@ -205,6 +208,30 @@ def select_structure(
         result.info.pem_iterations = int(result.fit.pem_iterations)
         result.info.els_converged = bool(result.fit.converged)
     return result
+
+
+def _warn_unstable_error_filter(design: Design, result: SelectionResult, method: str) -> None:
+    """Warn when the final model's one-step predictor diverges for large prediction errors.
+
+    For large errors the bases of e saturate (tanh …) and the error recursion is governed by the plain lags
+    ``e(n-k)`` alone, through 1/C(q) with C = 1 + Σ c_k q⁻ᵏ.  A prediction-error estimate keeps C's roots
+    inside the unit circle (:func:`~narmax.estimation.pem.pem_fit`); an ELS estimate need not: measured on
+    2,000 F-16 samples, ``e(n-1)`` −199.6 beside ``tanh[e(n-1)]`` +200 (their sum small for small errors) —
+    a free-run VAF of 94.4 % and a one-step VAF of −inf on the validation record.
+    """
+    fit = result.fit
+    cols = np.asarray(fit.columns, dtype=int)
+    cf = constant_filter(design, cols, np.asarray(fit.theta, dtype=float)) if cols.size else None
+    if cf is None or not cf[1].size or not np.any(cf[1]):
+        return
+    root = float(np.max(np.abs(np.roots(np.r_[1.0, cf[1]]))))
+    if not root >= 1.0:
+        return
+    msg = (f"{method}: the one-step predictor diverges for large prediction errors: the plain e(n-k) terms give "
+           f"its error filter a root of modulus {root:.3g} (estimator={result.info.estimator or fit.estimator!r}); "
+           "estimator='pem' keeps that filter stable")
+    warnings.warn(msg, SelectionWarning, stacklevel=3)
+    result.info.warnings.append(msg)
 
 
 def _leaves_band(design: Design, fit: Any) -> bool:
