@@ -134,6 +134,40 @@ def test_f16_simulation_estimator_keeps_a_usable_sensitivity(f16):
     assert est.stability_.bounded and est.model_.fit_metrics(valid)["free_run_vaf"] > 90.0
 
 
+def test_f16_simulation_estimate_gets_a_noise_model_for_its_process_part(f16):
+    # the simulation-check estimate kept the one-step noise coefficients, e(n-1) −203.5 beside tanh[e(n-1)] +203.7:
+    # free-run VAF 94.5 % on the validation record, one-step VAF −inf (the error filter of large errors has a root
+    # of modulus 203); the noise part is now re-fitted for the new process part
+    seg, val = f16[9000:11000], f16[-4096:]
+    valid = Record(val[:, :2], val[:, 2])
+    est = _fit(Record(seg[:, :2], seg[:, 2]), valid, method="frols")
+    assert est.selection_.fit.estimator == "simulation" and est.selection_.fit.noise_refit
+    metrics = est.model_.fit_metrics(valid)
+    assert metrics["free_run_vaf"] > 90.0 and metrics["one_step_vaf"] > 95.0
+
+
+def test_f16_els_estimate_whose_one_step_predictor_diverges_is_named(f16):
+    from narmax.selection import SelectionWarning
+
+    seg = f16[9000:11000]
+    est = NarmaxRegressor(method_options={"estimator": "els"}, select="significance")
+    with pytest.warns(SelectionWarning, match=r"one-step predictor diverges for large prediction errors.*root of "
+                                              r"modulus \d+"):
+        est.fit(Record(seg[:, :2], seg[:, 2]))
+    assert any("diverges for large prediction errors" in w for w in est.selection_.info.warnings)
+
+
+@pytest.mark.parametrize("scale", [1e-3, 1e-2])
+def test_f16_in_other_units_fits_with_the_linear_bases_left_out(f16, scale):
+    # in kilo-units the unit-scale tanh columns are linear to a few parts in 10⁷: the default fit stopped with
+    # "prediction-error gradient is rank deficient: 'tanh[e(n-2)]' is (nearly) a combination of 'e(n-2)', …"
+    seg, val = scale * f16[9000:11000], scale * f16[-4096:]
+    valid = Record(val[:, :2], val[:, 2])
+    est = _fit(Record(seg[:, :2], seg[:, 2]), valid)
+    assert est.selection_.info.details["dropped_candidates"]
+    assert est.stability_.bounded and est.model_.fit_metrics(valid)["free_run_vaf"] > 90.0
+
+
 def test_cli_turns_a_numerical_failure_into_one_line(tmp_path, capsys, monkeypatch):
     from narmax.cli import main
 

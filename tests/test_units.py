@@ -98,3 +98,48 @@ def test_rank_test_does_not_depend_on_column_units():
     b = lstsq_qr(x * scales, y)
     np.testing.assert_allclose(b.theta * scales, a.theta, rtol=1e-9)
     np.testing.assert_allclose(b.residuals, a.residuals, rtol=1e-8, atol=1e-12)
+
+
+def _small_arx(scale: float, n: int = 1500, seed: int = 7) -> Record:
+    """y(n) = 0.6 y(n−1) + u(n−1) + 0.3 tanh[u(n−2)] with noise, in units where the signals are ≈ ``scale``."""
+    rng = np.random.default_rng(seed)
+    u = rng.uniform(-1, 1, n)
+    y = np.zeros(n)
+    for k in range(2, n):
+        y[k] = 0.6 * y[k - 1] + u[k - 1] + 0.3 * np.tanh(u[k - 2])
+    return Record(scale * u, scale * (y + 0.05 * rng.normal(size=n)))
+
+
+def test_a_basis_that_is_linear_at_the_signal_scale_is_left_out_with_a_warning():
+    """Unit scales in the signal's units: at amplitude 10⁻⁴, tanh[x] = x to a few parts in 10⁹, the additive set is
+    rank deficient, and the fit used to stop with that error (exit status 2 in the CLI).  The candidates that are
+    numerical combinations of others are left out, named in a warning and in the selection's details."""
+    from narmax.selection import SelectionWarning
+
+    rec = _small_arx(1e-4)
+    est = NarmaxRegressor(candidates="additive:nu=2,nz=2,ne=2,basis=tanh", select="significance")
+    with pytest.warns(SelectionWarning, match=r"candidate\(s\) left out as numerical combinations") as rec_w:
+        est.fit(rec)
+    dropped = est.selection_.info.details["dropped_candidates"]
+    assert "tanh[u(n-1)]" in dropped and "tanh[e(n-1)]" in dropped
+    assert all(t.startswith("tanh[") for t in dropped)
+    assert any("left out" in w for w in est.selection_.info.warnings)
+    assert not any(str(t).startswith("tanh[") and "u(n-1)" in str(t) for t in est.model_.terms)
+    assert {"z(n-1)", "u(n-1)"} <= set(est.model_.term_names)
+    assert est.model_.coefficient("z(n-1)") == pytest.approx(0.6, abs=0.05)
+    assert est.stability_.bounded and any("tanh[u(n-1)]" in str(w.message) for w in rec_w)
+
+
+def test_redundant_candidates_are_found_in_candidate_order():
+    from narmax import Design, Term
+    from narmax.estimation.redundancy import redundant_candidates
+
+    rec = _small_arx(1e-4, n=600)
+    names = ["u(n-1)", "z(n-1)", "tanh[u(n-1)]", "tanh[u(n-1),1e-4]", "e(n-1)", "tanh[e(n-1)]"]
+    design = Design([Term.parse(t) for t in names], [rec])
+    found = redundant_candidates(design)
+    assert [design.term_names[r.column] for r in found] == ["tanh[u(n-1)]", "tanh[e(n-1)]"]
+    assert found[0].partners == [0] and found[0].residual < 1e-7
+    # at unit amplitude every candidate has a direction of its own
+    big = Design([Term.parse(t) for t in names], [_small_arx(1.0, n=600)])
+    assert redundant_candidates(big) == []

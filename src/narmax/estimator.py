@@ -14,6 +14,7 @@ from .candidates import CandidateSet, count_spec, parse_spec
 from .data import Record, as_records, as_signal
 from .errors import DataError, ParameterError
 from .estimation import check_alpha, check_initial
+from .estimation.redundancy import redundant_candidates
 from .limits import check_design
 from .metrics import vaf
 from .model import NarmaxModel
@@ -325,9 +326,27 @@ class NarmaxRegressor:
             return sel, model
 
         self.candidates_ = cset
-        self.design_ = design
         self.n_samples_ = int(sum(r.n_samples for r in records))
+        # candidates that the data's scale makes numerical combinations of others (tanh[u] ≈ u for signals of
+        # amplitude 10⁻⁴) are left out before the selection: the fit cannot tell them apart, and a joint test of
+        # the pair cannot resolve their precise sum (measured: t test and bootstrap removed u(n-1) with
+        # tanh[u(n-1)], then every term — a constant-only model)
+        redundant = [r for r in redundant_candidates(design) if r.column not in set(forced_idx)]
+        dropped_msg = None
+        if redundant:
+            gone = {r.column for r in redundant}
+            kept_terms = [t for c, t in enumerate(design.terms) if c not in gone]
+            dropped_msg = (f"{len(redundant)} candidate(s) left out as numerical combinations of the others on "
+                           "these data: " + "; ".join(r.describe(design.term_names) for r in redundant[:3])
+                           + ("; …" if len(redundant) > 3 else "")
+                           + " — at this signal scale their basis is linear; give it a scale in the signal's units "
+                           "(e.g. additive:…,su=S,sz=S,se=S) or run scale-search")
+            forced_terms = [design.terms[c] for c in forced_idx]
+            design = Design(kept_terms, records)
+            forced_idx = [kept_terms.index(t) for t in forced_terms]
+            warnings.warn(dropped_msg, SelectionWarning, stacklevel=2)
         sel, model = select(**select_kw)
+        self.design_ = design
         stability = model.stability(user_records)
         driven = has_input_term(design, list(sel.selected))
         if self.select == "auto" and rule == "significance" and self.method != "none" and not (
@@ -347,6 +366,9 @@ class NarmaxRegressor:
                 warnings.warn(msg, SelectionWarning, stacklevel=2)
                 sel_in.info.warnings = [*sel_in.info.warnings, msg]
                 sel, model, stability = sel_in, model_in, stability_in
+        if dropped_msg is not None:
+            sel.info.warnings = [dropped_msg, *sel.info.warnings]
+            sel.info.details["dropped_candidates"] = [str(t) for t in cset.terms if t not in set(design.terms)]
         self.selection_ = sel
         self.model_ = model
         self.stability_ = stability
