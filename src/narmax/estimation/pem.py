@@ -408,6 +408,15 @@ def _linearisation(gradient: _Gradient, theta: np.ndarray, eps: np.ndarray, name
     return g, lags, a, coefs, s, r
 
 
+def _admissible(design: Design, cols: np.ndarray, theta: np.ndarray) -> bool:
+    """False when the constant error filter 1/C of ``theta`` (the plain lags ``e(n-k)``) has a root on or outside the
+    unit circle — the test :func:`_linearisation` applies, without the gradient."""
+    cf = constant_filter(design, cols, theta)
+    if cf is None or not cf[1].size or not np.any(cf[1]):
+        return True
+    return bool(float(np.max(np.abs(np.roots(np.r_[1.0, cf[1]])))) < 1.0)
+
+
 def _scaled_cholesky(gram: np.ndarray, names: list[str]) -> tuple[np.ndarray, np.ndarray]:
     """Column norms s and the upper Cholesky factor of the scaled Gram matrix; raise on dependent columns.
 
@@ -416,7 +425,7 @@ def _scaled_cholesky(gram: np.ndarray, names: list[str]) -> tuple[np.ndarray, np
     s = np.sqrt(np.diag(gram).copy())
     if not np.all(np.isfinite(s)) or np.any(s == 0.0):
         bad = [names[j] for j in np.flatnonzero(~np.isfinite(s) | (s == 0.0))]
-        raise RankDeficientError(f"prediction-error gradient is zero or not finite for {', '.join(bad)}")
+        raise RankDeficientError(f"prediction-error gradient is zero or not finite for {', '.join(bad)}", bad)
     a = gram / np.outer(s, s)
     try:
         r = scipy.linalg.cholesky(a, lower=False, check_finite=False)
@@ -429,7 +438,8 @@ def _scaled_cholesky(gram: np.ndarray, names: list[str]) -> tuple[np.ndarray, np
         partners = [names[i] for i in np.argsort(-np.abs(v[:, 0]))[1:4] if abs(v[i, 0]) > 1e-3]
         raise RankDeficientError(
             f"prediction-error gradient is rank deficient: {names[j]!r} is (nearly) a combination of "
-            f"{', '.join(repr(p) for p in partners) or 'the other terms'} (smallest eigenvalue {w[0]:.2e})"
+            f"{', '.join(repr(p) for p in partners) or 'the other terms'} (smallest eigenvalue {w[0]:.2e})",
+            [names[j]],
         )
     return s, r
 
@@ -682,6 +692,14 @@ def pem_fit(
             # predictor, so shorter steps toward it
             unstable = True
             accepted, mu, cand, e_new, v_new = _halved_step(errors, theta, delta, v, 0.5 * mu, False)
+        if accepted and lin is None and not _admissible(design, cols, cand):
+            # a step below the test in standard errors, taken without a new linearisation, into an unstable error
+            # filter: near-collinear e(n-k) / tanh[e(n-k)] pairs have standard errors so large that such a step
+            # moved a root from inside the unit circle to 1.6 (400 samples of a Wiener–Hammerstein record); the
+            # start of the step is the estimate
+            converged = True
+            changes.append(0.0)
+            break
         if not accepted:
             # no descent left at this resolution: a (local) minimum, unless only unstable steps lowered it
             converged = not unstable
