@@ -879,13 +879,28 @@ def run_backward(
         tester=tester, forced=forced, removal=removal, els_options=step_kw, step_tol=step_tol, reentry=reentry,
         level=tester.level, pem_margin=pem_margin, exchange=exchange,
     )
-    try:
-        outcome = backward_elimination(fitter, start, **elimination)
-    except RankDeficientError as exc:
-        if preselect != "auto" or preselected is not None:
-            raise
-        preselected = do_preselect(f"the full model is rank deficient ({exc})")
-        outcome = backward_elimination(fitter, preselected, **elimination)
+    forced_set = {int(f) for f in forced}
+    while True:
+        try:
+            outcome = backward_elimination(fitter, start, **elimination)
+            break
+        except RankDeficientError as exc:
+            if preselect == "auto" and preselected is None:
+                preselected = do_preselect(f"the full model is rank deficient ({exc})")
+                start = preselected
+                continue
+            # the pre-selection's rank test (FROLS: 1e-10 of a column's norm, in the order of entry) is looser than
+            # the prediction-error fit's (Cholesky pivots of 1e-7 in column order): a term the fit names as dependent
+            # on the others leaves the start (measured: a 1 kHz servo position, 1,000 samples, a cubic set —
+            # u(n-1)*z(n-1)*z(n-3) beside u(n-3)*z(n-1)*z(n-3), u(n-2)^2*z(n-3), u(n-2)^2*z(n-1))
+            where = {fitter.names[c]: c for c in start}
+            bad = [where[t] for t in exc.dependent_terms if t in where and where[t] not in forced_set]
+            if not bad or len(start) <= 1:
+                raise
+            start = [c for c in start if c != bad[0]]
+            msg = f"{method}: {fitter.names[bad[0]]!r} left the starting model ({exc})"
+            warnings.warn(msg, SelectionWarning, stacklevel=4)
+            warn_list.append(msg)
     history.extend(outcome.history)
     fit = outcome.fit
     if outcome.start_fit is not None and not outcome.emptied:

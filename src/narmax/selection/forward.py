@@ -51,7 +51,7 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
-from ..errors import ParameterError
+from ..errors import ParameterError, RankDeficientError
 from ..estimation import SubsetFitter
 
 __all__ = ["ForwardPath", "forward_path", "frols_select", "frols_preselect", "prune_path"]
@@ -356,13 +356,31 @@ def frols_select(
     def record(i: int, stage: str, sel: list[int]) -> None:
         passes.append({"pass": i, "stage": stage, "selected": [fitter.names[c] for c in sel]})
 
+    def fit_of(cols: list[int], initial_errors: np.ndarray | None = None) -> tuple[list[int], Any]:
+        # the forward pass's rank test (1e-10 of a column's norm, in the order of entry) is looser than the
+        # prediction-error fit's (Cholesky pivots of 1e-7 in column order): a chosen term the fit names as
+        # dependent on the others leaves the selection (measured: a 1 kHz servo position with a cubic set, where
+        # FROLS chose z(n-1)^2*z(n-3) beside z(n-1)*z(n-3)^2, z(n-1)^3 and z(n-3)^3 and the fit stopped)
+        cols = list(cols)
+        while True:
+            try:
+                return cols, fitter.els(sorted(cols), initial_errors=initial_errors, **els_options)
+            except RankDeficientError as exc:
+                where = {fitter.names[c]: c for c in cols}
+                bad = [where[t] for t in exc.dependent_terms if t in where and where[t] not in forced_set]
+                if not bad or len(cols) <= 1:
+                    raise
+                cols.remove(bad[0])
+                passes.append({"pass": len(passes) + 1, "stage": "dependent",
+                               "selected": [fitter.names[c] for c in cols], "dropped": fitter.names[bad[0]]})
+
     passes: list[dict[str, Any]] = []
     sel, path = one_pass(proc, None, forced)
     record(1, "process", sel)
     eps = None
     if not has_noise:
         return sel, path, passes, eps
-    fit = fitter.els(sorted(sel), **els_options)
+    sel, fit = fit_of(sel)
     eps = fit.prediction_errors
     seen = {frozenset(sel)}
     for i in range(2, noise_passes + 2):
@@ -375,11 +393,12 @@ def frols_select(
             noise_sel = [c for c in stage if noise_mask[c] and c not in forced_set]
             record(i, "noise", stage)
             if noise_sel:
-                fit = fitter.els(sorted(set(stage)), initial_errors=eps, **els_options)
+                stage, fit = fit_of(sorted(set(stage)), eps)
+                noise_sel = [c for c in noise_sel if c in set(stage)]
                 eps = fit.prediction_errors
             new, path = one_pass(proc, eps, [*forced, *noise_sel])
             record(i, "process", new)
-        fit = fitter.els(sorted(new), initial_errors=eps, **els_options)
+        new, fit = fit_of(new, eps)
         eps = fit.prediction_errors
         stable = frozenset(new) in seen
         seen.add(frozenset(new))
