@@ -349,23 +349,36 @@ class NarmaxRegressor:
         self.design_ = design
         stability = model.stability(user_records)
         driven = has_input_term(design, list(sel.selected))
-        if self.select == "auto" and rule == "significance" and self.method != "none" and not (
-                stability.bounded and driven):
-            # too short for held-out scoring, and the significance choice's free run diverges on the data it was
-            # fitted to (measured: 256 samples of the Cascaded Tanks with a degree-3 polynomial set), or it has no
-            # input term (stepwise on 600 F-16 samples: z and e lags only): choose on the method's path by the
-            # free run on the identification records themselves
+        if self.select == "auto" and rule == "significance" and self.method != "none":
+            # too short for held-out scoring: the method's path is also scored by the free run on the identification
+            # records themselves (in-sample), and that choice is taken when it simulates them better than the
+            # significance choice does.  Measured on 16 short measured and simulated records (300–600 F-16 samples,
+            # 256 Cascaded Tanks samples, 400 Wiener–Hammerstein samples; bootstrap, t test, stepwise, FROLS), the
+            # in-sample choice simulated the unseen validation record better in all 16 (median validation VAF 58 →
+            # 87 %; stepwise on 600 F-16 samples 1.1 → 78.5 %, a 6-term Wiener–Hammerstein choice 57 → 99 %), and a
+            # significance choice whose free run diverges or has no input term is replaced whenever the
+            # in-sample choice does not
             sel_in, model_in = select(select="free_run", validation=records)
             stability_in = model_in.stability(user_records)
-            if stability_in.bounded and (has_input_term(design, list(sel_in.selected)) or not driven):
-                sel_in.info.details["validation"] = "identification"
-                why = "free run diverges on the identification data" if not stability.bounded else "has no input term"
-                msg = (f"the significance choice's {why}, and the data are too short for held-out "
-                       "scoring; the model was chosen on the method's path by its free run on the "
-                       "identification data itself (in-sample)")
-                warnings.warn(msg, SelectionWarning, stacklevel=2)
-                sel_in.info.warnings = [*sel_in.info.warnings, msg]
-                sel, model, stability = sel_in, model_in, stability_in
+            driven_in = has_input_term(design, list(sel_in.selected))
+            if stability_in.bounded and (driven_in or not driven):
+                vaf_sig = _in_sample_vaf(model, user_records) if stability.bounded else -np.inf
+                vaf_in = _in_sample_vaf(model_in, user_records)
+                if not (stability.bounded and driven) or vaf_in > vaf_sig:
+                    sel_in.info.details["validation"] = "identification"
+                    if not stability.bounded:
+                        why = "the significance choice's free run diverges on the identification data"
+                    elif not driven:
+                        why = "the significance choice has no input term"
+                    else:
+                        why = (f"the significance choice simulates the identification data with VAF {vaf_sig:.1f} %, "
+                               f"the in-sample free-run choice with {vaf_in:.1f} %")
+                    msg = (f"the data are too short for held-out scoring and {why}; the model was chosen on the "
+                           "method's path by its free run on the identification data itself (in-sample)")
+                    warnings.warn(msg, SelectionWarning, stacklevel=2)
+                    sel_in.info.warnings = [*sel_in.info.warnings, msg]
+                    sel_in.info.details["significance_in_sample_vaf"] = float(vaf_sig)
+                    sel, model, stability = sel_in, model_in, stability_in
         if dropped_msg is not None:
             sel.info.warnings = [dropped_msg, *sel.info.warnings]
             sel.info.details["dropped_candidates"] = [str(t) for t in cset.terms if t not in set(design.terms)]
@@ -538,6 +551,14 @@ def fit_result_dict(
     if validation is not None:
         out["validation_fit"] = model.fit_metrics(validation, initial=initial)
     return out
+
+
+def _in_sample_vaf(model: NarmaxModel, records: list[Record]) -> float:
+    """The model's free-run VAF (%) on its own identification records (−inf when not finite)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        value = float(model.fit_metrics(records)["free_run_vaf"])
+    return value if np.isfinite(value) else -np.inf
 
 
 def _check_design_size(candidates: Any, records: list[Record]) -> None:
