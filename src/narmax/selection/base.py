@@ -175,7 +175,19 @@ def select_structure(
             result.info.details.setdefault("select", "significance")
         check = result.info.details.get("simulation_check")
         if simulation and result.fit.estimator != "simulation":
-            result = _simulation_estimate(design, result, alpha)
+            fit = simulation_refit(design, result.fit)
+            if _leaves_band(design, fit):
+                # the Levenberg–Marquardt steps stay in the band from the estimated initial state; from the measured
+                # outputs the free run can still leave it (measured: 1,024 Cascaded Tanks samples, u(n-4), z(n-1..3)
+                # with an output root of modulus 1.02, a free run to 2·10⁶ at sample 495, 92 % on the validation
+                # record): the one-step estimate is returned instead
+                msg = (f"{method}: the simulation-error estimate's free run on the identification records (from the "
+                       "measured initial outputs) leaves the bounded band; the one-step estimate is returned")
+                warnings.warn(msg, SelectionWarning, stacklevel=3)
+                result.info.warnings.append(msg)
+                result.info.details["simulation_failed"] = msg
+            else:
+                result = _simulation_estimate(design, result, alpha, fit)
         elif check is not None and check["kept"] and result.fit.estimator != "simulation":
             try:  # estimator="auto": the simulation-error estimate simulated the held-out data better
                 fit = simulation_refit(design, result.fit)
