@@ -168,6 +168,19 @@ def test_f16_in_other_units_fits_with_the_linear_bases_left_out(f16, scale):
     assert est.stability_.bounded and est.model_.fit_metrics(valid)["free_run_vaf"] > 90.0
 
 
+def test_tanks_simulation_estimator_does_not_return_a_model_that_leaves_the_band(tanks):
+    # estimator="simulation" on 1,024 samples: the simulation-error refit of u(n-4), z(n-1..3) had an output root of
+    # modulus 1.02 and a free run from the measured outputs to 2·10⁶ at sample 495 of its own record
+    ident = Record(tanks.uEst.to_numpy()[:1024, None], tanks.yEst.to_numpy()[:1024])
+    est = NarmaxRegressor(method_options={"estimator": "simulation"})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        est.fit(ident)
+    assert est.stability_.bounded
+    if est.selection_.fit.estimator != "simulation":
+        assert "leaves the bounded band" in est.selection_.info.details["simulation_failed"]
+
+
 def test_cli_turns_a_numerical_failure_into_one_line(tmp_path, capsys, monkeypatch):
     from narmax.cli import main
 
