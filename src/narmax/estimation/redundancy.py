@@ -88,7 +88,7 @@ def _partners(x: np.ndarray, kept: list[int], j: int) -> list[int]:
     before = [c for c in kept if c < j]
     if not before:
         return []
-    coef = np.linalg.lstsq(x[:, before], x[:, j], rcond=None)[0]
+    coef = scipy.linalg.lstsq(x[:, before], x[:, j], lapack_driver="gelsy", check_finite=False)[0]
     weight = np.abs(coef) * np.sqrt(np.einsum("ij,ij->j", x[:, before], x[:, before]))
     order = np.argsort(-weight)[:3]
     return [before[i] for i in order if weight[i] > 1e-3 * weight.max()]
@@ -129,7 +129,8 @@ def redundant_candidates(design: Design, rtol: float = REDUNDANT_RTOL) -> list[R
         out = [Redundancy(proc[j], [proc[c] for c in _partners(xp, kept_p, j)], res) for j, res in dropped_p]
         if noise.size:
             base = xp[:, kept_p]
-            theta = np.linalg.lstsq(base, design.target, rcond=None)[0] if kept_p else np.zeros(0)
+            theta = (scipy.linalg.lstsq(base, design.target, lapack_driver="gelsy", check_finite=False)[0]
+                     if kept_p else np.zeros(0))
             eps = design.target - base @ theta
             x = np.hstack([base, design.matrix(eps, noise)])
             cols = np.concatenate([proc[kept_p], noise]).astype(int)
