@@ -75,3 +75,19 @@ def test_short_records_are_chosen_by_their_in_sample_free_run():
     # asked for explicitly, the significance choice is kept
     sig = _fit(rec, select="significance")
     assert sig.selection_.info.details["select"] == "significance"
+
+
+def test_in_sample_scores_are_chosen_by_the_bic_of_the_free_run_error():
+    from narmax.selection.free_run import PathScore, choose_on_path
+
+    def score(k: int, rmse: float) -> PathScore:
+        return PathScore(list(range(k)), rmse, 0.0, False, np.zeros(k), "pem")
+
+    # each term lowers the in-sample RMSE by 1 %: within 2 % of the best only at 21–22 terms, but not worth
+    # log(n)/(2n) ≈ 1.1 % of RMSE per term at n = 256
+    scores = [score(k, 1.0 * 0.99 ** k) for k in range(3, 23)]
+    assert scores[choose_on_path(scores)].n_terms == 21
+    assert scores[choose_on_path(scores, in_sample=256)].n_terms == 3
+    # a term that halves the error is taken either way
+    scores = [score(3, 1.0), score(4, 0.5), score(5, 0.499)]
+    assert scores[choose_on_path(scores, in_sample=256)].n_terms == 4

@@ -298,14 +298,27 @@ def score_free_run(terms, theta: np.ndarray, records: Sequence[Record], start: i
     return float(np.sqrt(np.mean(e * e))), float(vaf(z, y)), False
 
 
-def choose_on_path(scores: Sequence[PathScore], parsimony: float = PARSIMONY) -> int | None:
+def choose_on_path(
+    scores: Sequence[PathScore], parsimony: float = PARSIMONY, in_sample: int | None = None
+) -> int | None:
     """Index of the chosen model: the smallest bounded one within ``parsimony`` of the best RMSE (None if all diverge).
 
     Size is the number of process terms (:attr:`PathScore.size`); ties go to the lower RMSE, then to fewer terms.
+    ``in_sample``: the scores are free runs on the identification records themselves, of that many samples; the
+    model with the lowest n·log(RMSE²) + size·log(n) is chosen instead (BIC of the free-run error): an in-sample
+    error falls with every term, and the 2 % rule, made for held-out data, then takes large models (measured:
+    22 cubic terms on 256 Cascaded Tanks samples whose free run diverged on the validation record).
     """
     ok = [i for i, s in enumerate(scores) if not s.diverged and math.isfinite(s.rmse)]
     if not ok:
         return None
+    if in_sample is not None and in_sample > 1:
+        n = float(in_sample)
+
+        def bic(i: int) -> float:
+            return n * math.log(max(scores[i].rmse, 1e-300) ** 2) + scores[i].size * math.log(n)
+
+        return min(ok, key=lambda i: (bic(i), scores[i].size, scores[i].n_terms))
     best = min(scores[i].rmse for i in ok)
     near = [i for i in ok if scores[i].rmse <= best * (1.0 + parsimony)]
     return min(near, key=lambda i: (scores[i].size, scores[i].rmse, scores[i].n_terms))
@@ -444,6 +457,7 @@ def free_run_selection(
     if holdout is not None and folds is not None:
         raise ParameterError("give either holdout or folds, not both")
     h, k = None, None
+    in_sample: int | None = None
     if holdout is not None or (validation is None and folds is None and DEFAULT_VALIDATION == "holdout"):
         h = check_holdout(DEFAULT_HOLDOUT if holdout is None else holdout)
         first, held = holdout_split(design.records, h, design.max_lag)
@@ -464,6 +478,12 @@ def free_run_selection(
         fold_list = [(design, val)]
         band = free_run_band([r.z for r in val])
         source = "validation"
+        if len(val) == len(design.records) and all(
+                v.n_samples == r.n_samples and np.array_equal(v.z, r.z) and np.array_equal(v.u, r.u)
+                for v, r in zip(val, design.records, strict=True)):
+            # scored on the identification records themselves (the estimator's rule for records too short to hold
+            # out): the choice is penalised for size (choose_on_path)
+            in_sample = sum(r.n_samples - design.max_lag for r in val)
     estimator = options.get("estimator", "auto")
     one_step = "auto" if estimator == "simulation" else estimator
     run_opts = dict(options, record_path=True)
@@ -495,7 +515,7 @@ def free_run_selection(
             if s is not None:
                 scored[tuple(cols)] = s
     scores = [scored[tuple(c)] for c in path if tuple(c) in scored]
-    chosen = choose_on_path(scores, parsimony)
+    chosen = choose_on_path(scores, parsimony, in_sample)
     warn_list = list(res.info.warnings)
 
     def warn(msg: str) -> None:
@@ -520,7 +540,7 @@ def free_run_selection(
         linear = _linear_parts(design, path)
         extra = [sc for sc in (score_off_path(v) for v in linear) if sc is not None]
         pool = scores + extra
-        pick = choose_on_path(pool, parsimony)
+        pick = choose_on_path(pool, parsimony, in_sample)
         taken = _simulates(design, pool, pick)
         if taken:
             scores, chosen = pool, pick
@@ -580,6 +600,7 @@ def free_run_selection(
     details.update({
         "select": "free_run",
         "validation": source,
+        "path_criterion": "bic" if in_sample is not None else "parsimony",
         "holdout": h,
         "folds": k,
         "validation_samples": int(sum(r.n_samples for _, held in fold_list for r in held)),
