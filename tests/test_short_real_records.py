@@ -181,6 +181,17 @@ def test_tanks_simulation_estimator_does_not_return_a_model_that_leaves_the_band
         assert "leaves the bounded band" in est.selection_.info.details["simulation_failed"]
 
 
+def test_f16_free_run_choice_returns_the_estimate_that_was_scored(f16):
+    # stepwise on 600 samples with validation data: the path's five-term model was scored at 77.8 % with the path
+    # fitter's estimate, and the method's own prediction-error fit of the same terms (its input terms at zero beside a
+    # noise model that predicts one step ahead without them) was returned: 1.1 % on the same record
+    seg, val = f16[2000:2600], f16[-4096:]
+    valid = Record(val[:, :2], val[:, 2])
+    est = _fit(Record(seg[:, :2], seg[:, 2]), valid, method="stepwise")
+    assert est.selection_.info.details["validation"] == "validation"
+    assert est.model_.fit_metrics(valid)["free_run_vaf"] > 70.0
+
+
 def test_cli_turns_a_numerical_failure_into_one_line(tmp_path, capsys, monkeypatch):
     from narmax.cli import main
 

@@ -630,7 +630,8 @@ def free_run_selection(
         }
     res.info.details = details
     res.info.warnings = warn_list
-    if sel_design is design and cols == sig_cols:
+    if sel_design is design and cols == sig_cols and _own_fit_simulates(design, res.fit, source, fold_list,
+                                                                          scores, chosen, start, parsimony, estimator):
         res.path = [s.cols for s in scores]
         return res
     full = SubsetFitter(design, residuals, estimator=one_step, cache=cache)
@@ -639,6 +640,24 @@ def free_run_selection(
     out = finish_result(method, full, fit, sig, res.history, res.info)
     out.path = [s.cols for s in scores]
     return out
+
+
+def _own_fit_simulates(design: Design, fit: Any, source: str, fold_list, scores: Sequence[PathScore],
+                       chosen: int | None, start: int, parsimony: float, estimator: str) -> bool:
+    """Whether the method's own estimate of the chosen model may be returned: it simulates the scoring records within
+    the parsimony tolerance of the estimate that was scored (checked where the scoring records are one set of
+    validation records; elsewhere True).
+
+    The path is scored with a fresh fitter's estimates, the method's own fit can be another estimate of the same
+    terms (measured: stepwise on 600 F-16 samples, whose prediction-error fit kept the input terms at zero beside a
+    noise model that predicts one step ahead without them: free-run VAF 1.1 % on the validation record, where the
+    scored estimate of the same five terms had 77.8 %).
+    """
+    if source != "validation" or chosen is None or estimator == "simulation":
+        return True
+    terms = [design.terms[int(c)] for c in fit.columns]
+    rmse, _vaf, diverged = score_free_run(terms, np.asarray(fit.theta), fold_list[0][1], start)
+    return not diverged and rmse <= scores[chosen].rmse * (1.0 + parsimony)
 
 
 def _score_on_folds(
