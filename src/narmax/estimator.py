@@ -333,6 +333,7 @@ class NarmaxRegressor:
         # tanh[u(n-1)], then every term — a constant-only model)
         redundant = [r for r in redundant_candidates(design) if r.column not in set(forced_idx)]
         dropped_msg = None
+        dropped = [design.term_names[r.column] for r in redundant]
         if redundant:
             gone = {r.column for r in redundant}
             kept_terms = [t for c, t in enumerate(design.terms) if c not in gone]
@@ -381,7 +382,7 @@ class NarmaxRegressor:
                     sel, model, stability = sel_in, model_in, stability_in
         if dropped_msg is not None:
             sel.info.warnings = [dropped_msg, *sel.info.warnings]
-            sel.info.details["dropped_candidates"] = [str(t) for t in cset.terms if t not in set(design.terms)]
+            sel.info.details["dropped_candidates"] = dropped
         self.selection_ = sel
         self.model_ = model
         self.stability_ = stability

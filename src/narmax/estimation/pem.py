@@ -411,10 +411,7 @@ def _linearisation(gradient: _Gradient, theta: np.ndarray, eps: np.ndarray, name
 def _admissible(design: Design, cols: np.ndarray, theta: np.ndarray) -> bool:
     """False when the constant error filter 1/C of ``theta`` (the plain lags ``e(n-k)``) has a root on or outside the
     unit circle — the test :func:`_linearisation` applies, without the gradient."""
-    cf = constant_filter(design, cols, theta)
-    if cf is None or not cf[1].size or not np.any(cf[1]):
-        return True
-    return bool(float(np.max(np.abs(np.roots(np.r_[1.0, cf[1]])))) < 1.0)
+    return constant_filter(design, cols, theta) is None or spectral_radius(design, cols, theta, "e") < 1.0
 
 
 def _scaled_cholesky(gram: np.ndarray, names: list[str]) -> tuple[np.ndarray, np.ndarray]:

@@ -34,7 +34,7 @@ import numpy as np
 from ..data import Record
 from ..errors import NarmaxError, ParameterError
 from ..estimation import FitCache, check_alpha
-from ..estimation.error_filter import constant_filter
+from ..estimation.error_filter import constant_filter, spectral_radius
 from ..estimation.simulation import simulation_refit
 from ..metrics import Stability
 from ..parallel import single_threaded_blas
@@ -175,14 +175,13 @@ def select_structure(
             result.info.details.setdefault("select", "significance")
         check = result.info.details.get("simulation_check")
         if simulation and result.fit.estimator != "simulation":
-            fit = simulation_refit(design, result.fit)
-            if _leaves_band(design, fit):
-                # the Levenberg–Marquardt steps stay in the band from the estimated initial state; from the measured
-                # outputs the free run can still leave it (measured: 1,024 Cascaded Tanks samples, u(n-4), z(n-1..3)
-                # with an output root of modulus 1.02, a free run to 2·10⁶ at sample 495, 92 % on the validation
-                # record): the one-step estimate is returned instead
-                msg = (f"{method}: the simulation-error estimate's free run on the identification records (from the "
-                       "measured initial outputs) leaves the bounded band; the one-step estimate is returned")
+            # the Levenberg–Marquardt steps stay in the band from the estimated initial state; from the measured
+            # outputs the free run can still leave it (measured: 1,024 Cascaded Tanks samples, u(n-4), z(n-1..3)
+            # with an output root of modulus 1.02, a free run to 2·10⁶ at sample 495, 92 % on the validation
+            # record): the one-step estimate is returned instead
+            fit, why = _bounded_simulation_refit(design, result.fit)
+            if why is not None:
+                msg = f"{method}: the simulation-error estimate's {why}; the one-step estimate is returned"
                 warnings.warn(msg, SelectionWarning, stacklevel=3)
                 result.info.warnings.append(msg)
                 result.info.details["simulation_failed"] = msg
@@ -190,18 +189,17 @@ def select_structure(
                 result = _simulation_estimate(design, result, alpha, fit)
         elif check is not None and check["kept"] and result.fit.estimator != "simulation":
             try:  # estimator="auto": the simulation-error estimate simulated the held-out data better
-                fit = simulation_refit(design, result.fit)
+                fit, why = _bounded_simulation_refit(design, result.fit)
             except (NarmaxError, np.linalg.LinAlgError) as exc:
                 check["kept"] = False
                 check["failed"] = str(exc)
             else:
-                if _leaves_band(design, fit):
+                if why is not None:
                     # the estimate on all the data is not the one the check scored: measured on the Cascaded
                     # Tanks estimation record, a linear model whose simulation-error estimate stopped unconverged
                     # with an output root of modulus 1.02, barely excited by the validation input
                     check["kept"] = False
-                    check["failed"] = ("its free run on the identification records (from the measured initial "
-                                       "outputs) leaves the bounded band")
+                    check["failed"] = f"its {why}"
                 else:
                     result = _simulation_estimate(design, result, alpha, fit)
     _warn_unstable_error_filter(design, result, method)
@@ -233,10 +231,10 @@ def _warn_unstable_error_filter(design: Design, result: SelectionResult, method:
     """
     fit = result.fit
     cols = np.asarray(fit.columns, dtype=int)
-    cf = constant_filter(design, cols, np.asarray(fit.theta, dtype=float)) if cols.size else None
-    if cf is None or not cf[1].size or not np.any(cf[1]):
+    theta = np.asarray(fit.theta, dtype=float)
+    if not cols.size or constant_filter(design, cols, theta) is None:
         return
-    root = float(np.max(np.abs(np.roots(np.r_[1.0, cf[1]]))))
+    root = spectral_radius(design, cols, theta, "e")
     if not root >= 1.0:
         return
     msg = (f"{method}: the one-step predictor diverges for large prediction errors: the plain e(n-k) terms give "
@@ -244,6 +242,16 @@ def _warn_unstable_error_filter(design: Design, result: SelectionResult, method:
            "estimator='pem' keeps that filter stable")
     warnings.warn(msg, SelectionWarning, stacklevel=3)
     result.info.warnings.append(msg)
+
+
+def _bounded_simulation_refit(design: Design, one_step: Any) -> tuple[Any, str | None]:
+    """The simulation-error refit of ``one_step`` and None, or None and why it is not returned (its free run on the
+    identification records, from the measured outputs, leaves the bounded band)."""
+    fit = simulation_refit(design, one_step)
+    if _leaves_band(design, fit):
+        return None, ("free run on the identification records (from the measured initial outputs) leaves the "
+                      "bounded band")
+    return fit, None
 
 
 def _leaves_band(design: Design, fit: Any) -> bool:

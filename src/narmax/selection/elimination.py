@@ -34,7 +34,7 @@ from scipy import stats
 from ..errors import ParameterError, RankDeficientError
 from ..estimation import ConvergenceWarning, SubModelFit, SubsetFitter
 from ..regressors import Design
-from .forward import frols_preselect
+from .forward import dependent_column, frols_preselect
 from .levels import CORRECTIONS_STEP_DOWN, StepDownTester
 from .options import OptionParser
 from .results import HistoryStep, SelectionInfo, SelectionResult, SelectionWarning
@@ -893,12 +893,11 @@ def run_backward(
             # the prediction-error fit's (Cholesky pivots of 1e-7 in column order): a term the fit names as dependent
             # on the others leaves the start (measured: a 1 kHz servo position, 1,000 samples, a cubic set —
             # u(n-1)*z(n-1)*z(n-3) beside u(n-3)*z(n-1)*z(n-3), u(n-2)^2*z(n-3), u(n-2)^2*z(n-1))
-            where = {fitter.names[c]: c for c in start}
-            bad = [where[t] for t in exc.dependent_terms if t in where and where[t] not in forced_set]
-            if not bad or len(start) <= 1:
+            bad = dependent_column(exc, start, fitter.names, forced_set)
+            if bad is None or len(start) <= 1:
                 raise
-            start = [c for c in start if c != bad[0]]
-            msg = f"{method}: {fitter.names[bad[0]]!r} left the starting model ({exc})"
+            start = [c for c in start if c != bad]
+            msg = f"{method}: {fitter.names[bad]!r} left the starting model ({exc})"
             warnings.warn(msg, SelectionWarning, stacklevel=4)
             warn_list.append(msg)
     history.extend(outcome.history)

@@ -54,7 +54,7 @@ from scipy import stats
 from ..errors import ParameterError, RankDeficientError
 from ..estimation import SubsetFitter
 
-__all__ = ["ForwardPath", "forward_path", "frols_select", "frols_preselect", "prune_path"]
+__all__ = ["ForwardPath", "forward_path", "frols_select", "frols_preselect", "prune_path", "dependent_column"]
 
 
 @dataclass
@@ -260,6 +260,14 @@ def prune_path(
         fit = fitter.refit(fit, np.array([c for i, c in enumerate(cols) if i != worst], dtype=int))
 
 
+def dependent_column(exc: RankDeficientError, cols: Sequence[int], names: Sequence[str],
+                     keep: set[int] | frozenset[int] = frozenset()) -> int | None:
+    """The first column of ``cols`` (not in ``keep``) that a rank error names as dependent on the others, or None."""
+    where = {names[c]: c for c in cols}
+    bad = [where[t] for t in exc.dependent_terms if t in where and where[t] not in keep]
+    return bad[0] if bad else None
+
+
 def _default_max_terms(fitter: SubsetFitter, n_cols: int, min_rows_per_term: float) -> int:
     return max(1, min(n_cols, int(fitter.n // max(min_rows_per_term, 1.0)), fitter.n - 1))
 
@@ -366,13 +374,12 @@ def frols_select(
             try:
                 return cols, fitter.els(sorted(cols), initial_errors=initial_errors, **els_options)
             except RankDeficientError as exc:
-                where = {fitter.names[c]: c for c in cols}
-                bad = [where[t] for t in exc.dependent_terms if t in where and where[t] not in forced_set]
-                if not bad or len(cols) <= 1:
+                bad = dependent_column(exc, cols, fitter.names, forced_set)
+                if bad is None or len(cols) <= 1:
                     raise
-                cols.remove(bad[0])
+                cols.remove(bad)
                 passes.append({"pass": len(passes) + 1, "stage": "dependent",
-                               "selected": [fitter.names[c] for c in cols], "dropped": fitter.names[bad[0]]})
+                               "selected": [fitter.names[c] for c in cols], "dropped": fitter.names[bad]})
 
     passes: list[dict[str, Any]] = []
     sel, path = one_pass(proc, None, forced)
