@@ -355,10 +355,10 @@ class NarmaxRegressor:
             # records themselves (in-sample), and that choice is taken when it simulates them better than the
             # significance choice does.  Measured on 16 short measured and simulated records (300–600 F-16 samples,
             # 256 Cascaded Tanks samples, 400 Wiener–Hammerstein samples; bootstrap, t test, stepwise, FROLS), the
-            # in-sample choice simulated the unseen validation record better in all 16 (median validation VAF 58 →
-            # 87 %; stepwise on 600 F-16 samples 1.1 → 78.5 %, a 6-term Wiener–Hammerstein choice 57 → 99 %), and a
-            # significance choice whose free run diverges or has no input term is replaced whenever the
-            # in-sample choice does not
+            # in-sample choice simulated the unseen validation record better in all 16 (median validation VAF 73 →
+            # 91 %; stepwise on 600 F-16 samples 1.1 → 78.5 %, a 6-term Wiener–Hammerstein choice 57 → 99 %;
+            # benchmarks/bench_in_sample_choice.py), and a significance choice whose free run diverges or has no
+            # input term is replaced whenever the in-sample choice does not
             sel_in, model_in = select(select="free_run", validation=records)
             stability_in = model_in.stability(user_records)
             driven_in = has_input_term(design, list(sel_in.selected))

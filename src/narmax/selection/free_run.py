@@ -306,8 +306,10 @@ def choose_on_path(
     Size is the number of process terms (:attr:`PathScore.size`); ties go to the lower RMSE, then to fewer terms.
     ``in_sample``: the scores are free runs on the identification records themselves, of that many samples; the
     model with the lowest n·log(RMSE²) + size·log(n) is chosen instead (BIC of the free-run error): an in-sample
-    error falls with every term, and the 2 % rule, made for held-out data, then takes large models (measured:
-    22 cubic terms on 256 Cascaded Tanks samples whose free run diverged on the validation record).
+    error falls with every term, and the 2 % rule is made for held-out data.  Measured on the 16 short records of
+    ``benchmarks/bench_in_sample_choice.py``: the same or a smaller choice, the same or better validation fit
+    (FROLS on 300 F-16 samples 28 → 24 terms, 86.2 → 86.9 %); it does not save the 22-term cubic choice on 256
+    Cascaded Tanks samples that diverges on the validation record.
     """
     ok = [i for i, s in enumerate(scores) if not s.diverged and math.isfinite(s.rmse)]
     if not ok:
