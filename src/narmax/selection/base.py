@@ -41,7 +41,7 @@ from ..parallel import single_threaded_blas
 from ..recursion import free_run_record
 from ..regressors import Design
 from ..terms import Term
-from .free_run import PARSIMONY, check_folds, check_holdout, check_select, free_run_selection
+from .free_run import PARSIMONY, check_folds, check_holdout, check_select, free_run_selection, unstable_linear_recursion
 from .registry import _METHODS, get_method, method_names, register_method  # noqa: F401  (_METHODS: re-exported)
 from .results import SelectionResult, SelectionWarning, t_intervals
 
@@ -166,8 +166,11 @@ def select_structure(
     with single_threaded_blas():
         if select == "free_run":
             run = functools.partial(func, alpha=alpha, n_bootstrap=n_bootstrap, seed=seed, forced=forced_idx)
+            forward = None if method in ("frols", "none") else functools.partial(
+                get_method("frols"), alpha=alpha, n_bootstrap=n_bootstrap, seed=seed, forced=forced_idx)
             result = free_run_selection(design, method, run, options, alpha=alpha, validation=validation,
-                                        holdout=holdout, parsimony=parsimony, folds=folds, cache=cache)
+                                        holdout=holdout, parsimony=parsimony, folds=folds, cache=cache,
+                                        forward=forward)
         else:
             result = func(
                 design, alpha=alpha, n_bootstrap=n_bootstrap, seed=seed, forced=forced_idx, cache=cache, **options
@@ -251,6 +254,9 @@ def _bounded_simulation_refit(design: Design, one_step: Any) -> tuple[Any, str |
     if _leaves_band(design, fit):
         return None, ("free run on the identification records (from the measured initial outputs) leaves the "
                       "bounded band")
+    if unstable_linear_recursion(design, fit.columns, fit.theta):
+        radius = spectral_radius(design, np.asarray(fit.columns, dtype=int), fit.theta, "z")
+        return None, f"output recursion is linear with a root outside the unit circle (|z| = {radius:.4g})"
     return fit, None
 
 

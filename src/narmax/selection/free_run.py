@@ -73,6 +73,7 @@ __all__ = [
     "PARSIMONY",
     "MIN_HOLDOUT_SAMPLES",
     "PathScore",
+    "unstable_linear_recursion",
     "check_select",
     "check_holdout",
     "holdout_split",
@@ -253,21 +254,52 @@ class PathScore:
 
 
 def _free_run_errors(terms, theta: np.ndarray, records: Sequence[Record], start: int,
-                     band: tuple[float, float]) -> tuple[np.ndarray, np.ndarray] | None:
-    """Measured and simulated outputs from ``start`` on (records stacked), None when a free run diverges."""
+                     band: tuple[float, float], edge: bool = False) -> tuple[np.ndarray, np.ndarray] | None:
+    """Measured and simulated outputs from ``start`` on (records stacked), None when a free run diverges.
+
+    ``edge``: the free run must also stay in the band when started from outside the measured range
+    (:func:`_edge_starts_bounded`)."""
     z_all, y_all = [], []
     for r in records:
         try:
             x0, _ = estimate_initial_state(terms, theta, r, start)
             with np.errstate(all="ignore"):
                 y = free_run_record(terms, theta, r, start, x0)[start:]
+            if leaves_band(y, band) is not None or (edge and not _edge_starts_bounded(terms, theta, r, start, x0)):
+                return None
         except (NarmaxError, FloatingPointError, OverflowError, np.linalg.LinAlgError):
-            return None
-        if leaves_band(y, band) is not None:
             return None
         z_all.append(r.z[start:])
         y_all.append(y)
     return np.concatenate(z_all), np.concatenate(y_all)
+
+
+EDGE_OFFSET = 0.5
+"""In-sample scoring starts the free run of every model also from outside the measured output range, this many
+ranges beyond its maximum and its minimum (every output lag there): :func:`_edge_starts_bounded`."""
+
+
+def _edge_starts_bounded(terms, theta: np.ndarray, record: Record, start: int, x0: np.ndarray) -> bool:
+    """True when the free run on ``record`` stays in the band of its own output from both edge starts.
+
+    A free run scored on the record the model was fitted to (records too short to hold data out) cannot show how
+    the model behaves beyond the range it was fitted on, and that is where an unseen record takes it.  Measured on
+    600 F-16 samples with the voltage input alone: the in-sample choice (21 terms, 72 % on its own record) had
+    output lags with a root of modulus 2.6 held in by tanh[z(n-k)] terms within the range; beyond it the tanh
+    terms saturate, and its free run on the validation record diverged at sample 22.  A model of a stable system
+    returns to its forced response from a start :data:`EDGE_OFFSET` ranges beyond the measured extremes.
+    """
+    if x0.size == 0:
+        return True
+    lo, hi = float(np.min(record.z)), float(np.max(record.z))
+    span = hi - lo
+    band = free_run_band([record.z])
+    for level in (hi + EDGE_OFFSET * span, lo - EDGE_OFFSET * span):
+        with np.errstate(all="ignore"):
+            y = free_run_record(terms, theta, record, start, np.full(x0.shape, level))[start:]
+        if leaves_band(y, band) is not None:
+            return False
+    return True
 
 
 def score_free_run(terms, theta: np.ndarray, records: Sequence[Record], start: int) -> tuple[float, float, bool]:
@@ -326,6 +358,26 @@ def choose_on_path(
     return min(near, key=lambda i: (scores[i].size, scores[i].rmse, scores[i].n_terms))
 
 
+def unstable_linear_recursion(design: Design, cols: Sequence[int], theta: np.ndarray) -> bool:
+    """True when the model's free run is a linear recursion in the output (every process term with the output is a
+    plain lag z(n−k)) whose polynomial 1 − Σ a_k q⁻ᵏ has a root outside the unit circle.
+
+    Such a free run grows without bound on any record long enough, however well it follows a short one: on 300 F-16
+    samples with one input the in-sample choice was an ARX model with a root of modulus 1.0044, 75 % on its own
+    record and a free run to 2·10⁶ on the 4,096-sample validation record.  Models with other output terms are judged
+    by their free run alone.
+    """
+    cols = [int(c) for c in cols]
+    for c in cols:
+        term = design.terms[c]
+        if design.noise_mask[c] or "z" not in term.signals:
+            continue
+        f = term.factors
+        if len(f) != 1 or not isinstance(f[0][0], Lagged) or f[0][1] != 1:
+            return False
+    return spectral_radius(design, np.asarray(cols, dtype=int), np.asarray(theta, dtype=float), "z") > 1.0
+
+
 def has_input_term(design: Design, cols: Sequence[int]) -> bool:
     """True when one of the terms involves an input (or the candidate set has no input terms at all)."""
     def with_input(c: int) -> bool:
@@ -354,6 +406,29 @@ def _linear_parts(design: Design, path: Sequence[Sequence[int]]) -> list[list[in
         if lin and tuple(lin) not in have and has_input_term(design, lin):
             have.add(tuple(lin))
             out.append(lin)
+    return out
+
+
+def _forward_models(forward: Callable[..., SelectionResult], design: Design, options: dict[str, Any], cache: Any,
+                    have: set[tuple[int, ...]]) -> list[list[int]]:
+    """The models of FROLS' forward path on ``design`` and their linear parts, less those in ``have`` (none when
+    FROLS fails on the data)."""
+    kw = {k: options[k] for k in ("max_iter", "tol", "residuals", "estimator") if k in options}
+    if kw.get("estimator") == "simulation":
+        kw["estimator"] = "auto"  # the path is scored with the one-step estimates, as the method's own path
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            res = forward(design, cache=cache, record_path=True, **kw)
+    except (NarmaxError, np.linalg.LinAlgError, FloatingPointError):
+        return []
+    models = [sorted(int(c) for c in cols) for cols in res.path if len(cols)]
+    out: list[list[int]] = []
+    seen = set(have)
+    for cols in [*models, *_linear_parts(design, models)]:
+        if tuple(cols) not in seen:
+            seen.add(tuple(cols))
+            out.append(cols)
     return out
 
 
@@ -417,6 +492,7 @@ def free_run_selection(
     parsimony: float = PARSIMONY,
     folds: int | None = None,
     cache: Any = None,
+    forward: Callable[..., SelectionResult] | None = None,
 ) -> SelectionResult:
     """Run ``method`` recording its path, score the path by free run, re-estimate the chosen model.
 
@@ -446,6 +522,10 @@ def free_run_selection(
         ``validation``, it is used instead of it).
     cache : FitCache, optional
         Cold fits shared with the method (used when the method runs on ``design`` itself).
+    forward : callable, optional
+        ``forward(design, **options) -> SelectionResult`` of the FROLS method (same level, seed and forced terms):
+        when neither a model on the method's path nor its linear part simulates the scoring data, FROLS' forward
+        path on the same selection data is scored too (``details["fallback"]["forward"]``).
 
     Returns
     -------
@@ -486,6 +566,8 @@ def free_run_selection(
             # scored on the identification records themselves (the estimator's rule for records too short to hold
             # out): the choice is penalised for size (choose_on_path)
             in_sample = sum(r.n_samples - design.max_lag for r in val)
+    # scored on the identification records themselves: a model must also come back from outside their range
+    edge = in_sample is not None
     estimator = options.get("estimator", "auto")
     one_step = "auto" if estimator == "simulation" else estimator
     run_opts = dict(options, record_path=True)
@@ -513,7 +595,7 @@ def free_run_selection(
         warnings.simplefilter("ignore")
         for cols in sorted(path, key=len):
             s = _score_on_folds(design, fold_list, fitters, cols, start, band, els_kw,
-                                estimates if estimator == "simulation" else None)
+                                estimates if estimator == "simulation" else None, edge=edge)
             if s is not None:
                 scored[tuple(cols)] = s
     scores = [scored[tuple(c)] for c in path if tuple(c) in scored]
@@ -531,7 +613,7 @@ def free_run_selection(
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             return _score_on_folds(design, fold_list, fitters, variant, start, band, els_kw,
-                                   [[] for _ in fold_list] if estimator == "simulation" else None)
+                                   [[] for _ in fold_list] if estimator == "simulation" else None, edge=edge)
 
     fallback = None
     if method != "none" and not _simulates(design, scores, chosen):  # "none": the whole set, as asked
@@ -544,15 +626,31 @@ def free_run_selection(
         pool = scores + extra
         pick = choose_on_path(pool, parsimony, in_sample)
         taken = _simulates(design, pool, pick)
+        fallback = {"linear_models": len(linear), "scored": len(extra), "taken": bool(taken), "forward": None}
+        from_forward = False
+        if not taken and forward is not None:
+            # the method's own significance path can hold no model that simulates: on 300 F-16 samples with one
+            # input channel, backward elimination, the t test and stepwise removed every input term early (their
+            # one-step criterion is met by noise terms carrying the output's dynamics; best free-run VAF 1.8 %),
+            # while FROLS' forward path, ordered by what each term explains of the output, holds input models
+            # (76 %).  That path and its linear parts are scored the same way.
+            extra_fwd = _forward_models(forward, sel_design, options, cache if sel_design is design else None,
+                                        {tuple(sc.cols) for sc in pool})
+            more = [sc for sc in (score_off_path(v) for v in extra_fwd) if sc is not None]
+            pool_fwd = pool + more
+            pick_fwd = choose_on_path(pool_fwd, parsimony, in_sample)
+            fallback["forward"] = {"models": len(extra_fwd), "scored": len(more)}
+            if _simulates(design, pool_fwd, pick_fwd):
+                pool, pick, taken, from_forward = pool_fwd, pick_fwd, True, True
+                fallback["taken"] = True
         if taken:
             scores, chosen = pool, pick
-        fallback = {"linear_models": len(linear), "scored": len(extra), "taken": bool(taken),
-                    "terms": [design.term_names[c] for c in pool[pick].cols] if taken else None}
+        fallback["terms"] = [design.term_names[c] for c in pool[pick].cols] if taken else None
         scoring = "validation data" if source == "validation" else "held-out data"
         if taken:
+            what = "a model of the FROLS forward path" if from_forward else "the linear part of a path model"
             msg = (f"{method}: no model on the path simulates the {scoring} (those with an input diverge or fit "
-                   f"worse than its mean); returning the linear part of a path model, free-run VAF "
-                   f"{pool[pick].vaf:.1f} %")
+                   f"worse than its mean); returning {what}, free-run VAF {pool[pick].vaf:.1f} %")
             warn(msg)
         else:
             best = max((sc.vaf for sc in pool if not sc.diverged), default=-math.inf)
@@ -620,7 +718,7 @@ def free_run_selection(
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             sim = _score_on_folds(design, fold_list, fitters, cols, start, band, els_kw,
-                                  [[] for _ in fold_list], require_simulation=True)
+                                  [[] for _ in fold_list], require_simulation=True, edge=edge)
         one = scores[chosen]
         # kept only when clearly better: by more than the parsimony tolerance (the one-step estimate keeps its
         # method's intervals and statistics)
@@ -672,6 +770,7 @@ def _score_on_folds(
     els_kw: dict[str, Any],
     estimates: list[list[tuple[set[int], list[int], np.ndarray]]] | None,
     require_simulation: bool = False,
+    edge: bool = False,
 ) -> PathScore | None:
     """Free-run score of the model ``cols`` pooled over the folds: fitted on each fold's design, simulated on
     its held-out records (squared errors summed over all folds).  ``estimates`` (per fold) switches on the
@@ -702,7 +801,10 @@ def _score_on_folds(
             theta0, fcols0, how = np.asarray(theta), fcols, est
         elif est != how:
             how = "mixed"
-        out = _free_run_errors(terms, theta, held, start, band)
+        # the estimate on all the data (validation records, in-sample scores) is the one returned: a linear output
+        # recursion with a root outside the unit circle is not (a fold's estimate is only scored on its block)
+        unstable = fd is design and unstable_linear_recursion(design, fcols, theta)
+        out = None if unstable else _free_run_errors(terms, theta, held, start, band, edge)
         if out is None:
             diverged = True
             break
