@@ -22,6 +22,17 @@ def shared_data() -> Path:
     return SHARED_DATA
 
 
+@pytest.fixture
+def f16(shared_data: Path) -> Any:
+    """The F-16 ground-vibration record as an (N, 3) array: force, voltage, acceleration (skips when absent)."""
+    import numpy as np
+
+    path = shared_data / "f16_gvt" / "f-16.txt"
+    if not path.is_file():
+        pytest.skip("../shared/data/f16_gvt/f-16.txt is not present")
+    return np.loadtxt(path, delimiter=",")
+
+
 @pytest.fixture(scope="module")
 def dask_cluster() -> Iterator[Any]:
     """A LocalCluster of two single-threaded worker processes on 127.0.0.1 (distributed is a test dependency)."""

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import functools
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -85,14 +84,6 @@ def test_edge_starts_find_a_model_held_in_only_within_the_range():
     x0 = z[:1].copy()
     assert not _edge_starts_bounded(terms, held, rec, 1, x0)
     assert _edge_starts_bounded(terms, stable, rec, 1, x0)
-
-
-@pytest.fixture
-def f16(shared_data: Path) -> np.ndarray:
-    path = shared_data / "f16_gvt" / "f-16.txt"
-    if not path.is_file():
-        pytest.skip("../shared/data/f16_gvt/f-16.txt is not present")
-    return np.loadtxt(path, delimiter=",")
 
 
 @pytest.mark.parametrize("with_validation", [True, False])

@@ -60,14 +60,6 @@ def tanks(shared_data: Path) -> pd.DataFrame:
     return pd.read_csv(path)
 
 
-@pytest.fixture
-def f16(shared_data: Path) -> np.ndarray:
-    path = shared_data / "f16_gvt" / "f-16.txt"
-    if not path.is_file():
-        pytest.skip("../shared/data/f16_gvt/f-16.txt is not present")
-    return np.loadtxt(path, delimiter=",")
-
-
 @pytest.mark.parametrize("start", [0, 256])
 def test_tanks_256_samples_default_fits(tanks, start):
     # the prediction-error gradient exploded mid-fit (an unstable error filter whose energy stayed finite on
