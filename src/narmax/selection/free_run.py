@@ -628,6 +628,7 @@ def free_run_selection(
         taken = _simulates(design, pool, pick)
         fallback = {"linear_models": len(linear), "scored": len(extra), "taken": bool(taken), "forward": None}
         from_forward = False
+        scored_all = pool
         if not taken and forward is not None:
             # the method's own significance path can hold no model that simulates: on 300 F-16 samples with one
             # input channel, backward elimination, the t test and stepwise removed every input term early (their
@@ -637,7 +638,7 @@ def free_run_selection(
             extra_fwd = _forward_models(forward, sel_design, options, cache if sel_design is design else None,
                                         {tuple(sc.cols) for sc in pool})
             more = [sc for sc in (score_off_path(v) for v in extra_fwd) if sc is not None]
-            pool_fwd = pool + more
+            pool_fwd = scored_all = pool + more
             pick_fwd = choose_on_path(pool_fwd, parsimony, in_sample)
             fallback["forward"] = {"models": len(extra_fwd), "scored": len(more)}
             if _simulates(design, pool_fwd, pick_fwd):
@@ -653,9 +654,10 @@ def free_run_selection(
                    f"worse than its mean); returning {what}, free-run VAF {pool[pick].vaf:.1f} %")
             warn(msg)
         else:
-            best = max((sc.vaf for sc in pool if not sc.diverged), default=-math.inf)
-            msg = (f"{method}: no model on the path (nor its linear part) simulates the {scoring} better than its mean "
-                   f"(best free-run VAF {best:.1f} %); the record may be too short for the candidate set, or "
+            best = max((sc.vaf for sc in scored_all if not sc.diverged), default=-math.inf)
+            also = ", nor a model of the FROLS forward path" if fallback["forward"] is not None else ""
+            msg = (f"{method}: no model on the path (nor its linear part{also}) simulates the {scoring} better than "
+                   f"its mean (best free-run VAF {best:.1f} %); the record may be too short for the candidate set, or "
                    "the set may not extrapolate to the scoring data")
             warn(msg)
     if chosen is None:
