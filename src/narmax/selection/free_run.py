@@ -647,7 +647,8 @@ def free_run_selection(
         if taken:
             scores, chosen = pool, pick
         fallback["terms"] = [design.term_names[c] for c in pool[pick].cols] if taken else None
-        scoring = "validation data" if source == "validation" else "held-out data"
+        scoring = ("identification data (in-sample)" if in_sample is not None
+                   else "validation data" if source == "validation" else "held-out data")
         if taken:
             what = "a model of the FROLS forward path" if from_forward else "the linear part of a path model"
             msg = (f"{method}: no model on the path simulates the {scoring} (those with an input diverge or fit "
