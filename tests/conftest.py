@@ -33,6 +33,17 @@ def f16(shared_data: Path) -> Any:
     return np.loadtxt(path, delimiter=",")
 
 
+@pytest.fixture
+def tanks(shared_data: Path) -> Any:
+    """The Cascaded Tanks benchmark table (uEst, yEst, uVal, yVal; skips when absent)."""
+    import pandas as pd
+
+    path = shared_data / "cascaded_tanks" / "dataBenchmark.csv"
+    if not path.is_file():
+        pytest.skip("../shared/data/cascaded_tanks/dataBenchmark.csv is not present")
+    return pd.read_csv(path)
+
+
 @pytest.fixture(scope="module")
 def dask_cluster() -> Iterator[Any]:
     """A LocalCluster of two single-threaded worker processes on 127.0.0.1 (distributed is a test dependency)."""

@@ -114,3 +114,35 @@ def test_f16_voltage_input_600_samples_in_sample_choice_comes_back_from_the_edge
         est.fit(Record(seg[:, 1:2], seg[:, 2]))
     assert est.model_.stability([valid]).bounded
     assert est.model_.fit_metrics(valid)["free_run_vaf"] > 60.0
+
+
+def test_edge_check_drives_the_model_with_a_wider_input(monkeypatch):
+    import narmax.selection.free_run as free_run
+
+    terms = parse_terms(["u(n-1)", "z(n-1)", "u(n-1)*z(n-1)"])
+    u = np.where((np.arange(400) // 100) % 2 == 0, 0.2, 0.0)  # a square wave held for 100 samples
+    for gain, expected in ((2.5, False), (1.0, True)):
+        # the output pole is 0.4 + gain·u: 0.9 at u = 0.2, 1.025 once the input is stretched to 0.25
+        theta = np.array([1.0, 0.4, gain])
+        z = np.zeros(400)
+        for i in range(1, 400):
+            z[i] = theta[0] * u[i - 1] + theta[1] * z[i - 1] + theta[2] * u[i - 1] * z[i - 1]
+        rec = Record(u[:, None], z)
+        assert _edge_starts_bounded(terms, theta, rec, 1, z[:1].copy()) is expected
+    monkeypatch.setattr(free_run, "INPUT_STRETCH", 0)
+    assert _edge_starts_bounded(terms, np.array([1.0, 0.4, 2.5]), rec, 1, z[:1].copy())  # the edge starts come back
+
+
+@pytest.mark.parametrize("degree, start", [(2, 0), (3, 0)])
+def test_tanks_300_samples_without_validation_does_not_extrapolate_into_divergence(tanks, degree, start):
+    # no validation data, 300 samples: the degree-2 set's significance choice simulated the segment better than the
+    # in-sample choice and diverged on the validation record (-inf); the degree-3 set's choice gave -306 %.  The
+    # significance choice now gives way when it does not come back from the edge starts or a 1.5x wider input
+    ident = Record(tanks.uEst.values[start:start + 300, None], tanks.yEst.values[start:start + 300])
+    valid = Record(tanks.uVal.values[:, None], tanks.yVal.values)
+    est = NarmaxRegressor(candidates=f"poly:nu=2,nz=2,ne=0,degree={degree}")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        est.fit(ident)
+    assert est.model_.stability([valid]).bounded
+    assert est.model_.fit_metrics(valid)["free_run_vaf"] > 60.0

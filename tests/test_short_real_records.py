@@ -4,7 +4,6 @@ that does not simulate (the real-record cases skip without ../shared/data)."""
 from __future__ import annotations
 
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -50,14 +49,6 @@ def test_linear_parts_and_what_simulates():
     no_better = PathScore([idx["u(n)"]], 1.0, -0.1, False, np.ones(1), "els")
     assert not _simulates(design, [autonomous], 0) and _simulates(design, [driven], 0)
     assert not _simulates(design, [no_better], 0) and not _simulates(design, [driven], None)
-
-
-@pytest.fixture
-def tanks(shared_data: Path) -> pd.DataFrame:
-    path = shared_data / "cascaded_tanks" / "dataBenchmark.csv"
-    if not path.is_file():
-        pytest.skip("../shared/data/cascaded_tanks/dataBenchmark.csv is not present")
-    return pd.read_csv(path)
 
 
 @pytest.mark.parametrize("start", [0, 256])

@@ -28,6 +28,7 @@ from .selection.free_run import (
     check_holdout,
     has_input_term,
     holdout_possible,
+    returns_from_edges,
 )
 from .terms import Term
 
@@ -365,12 +366,18 @@ class NarmaxRegressor:
             if stability_in.bounded and (driven_in or not driven):
                 vaf_sig = _in_sample_vaf(model, user_records) if stability.bounded else -np.inf
                 vaf_in = _in_sample_vaf(model_in, user_records)
-                if not (stability.bounded and driven) or vaf_in > vaf_sig:
+                fragile = (stability.bounded and driven and vaf_in <= vaf_sig
+                           and not returns_from_edges(design, sel.fit.columns, sel.fit.theta)
+                           and returns_from_edges(design, sel_in.fit.columns, sel_in.fit.theta))
+                if not (stability.bounded and driven) or vaf_in > vaf_sig or fragile:
                     sel_in.info.details["validation"] = "identification"
                     if not stability.bounded:
                         why = "the significance choice's free run diverges on the identification data"
                     elif not driven:
                         why = "the significance choice has no input term"
+                    elif fragile:
+                        why = ("the significance choice's free run leaves the bounded band when started outside the "
+                               "identification data's range or driven by a wider input")
                     else:
                         why = (f"the significance choice simulates the identification data with VAF {vaf_sig:.1f} %, "
                                f"the in-sample free-run choice with {vaf_in:.1f} %")

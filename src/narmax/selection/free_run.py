@@ -74,6 +74,7 @@ __all__ = [
     "MIN_HOLDOUT_SAMPLES",
     "PathScore",
     "unstable_linear_recursion",
+    "returns_from_edges",
     "check_select",
     "check_holdout",
     "holdout_split",
@@ -278,25 +279,40 @@ EDGE_OFFSET = 0.5
 """In-sample scoring starts the free run of every model also from outside the measured output range, this many
 ranges beyond its maximum and its minimum (every output lag there): :func:`_edge_starts_bounded`."""
 
+INPUT_STRETCH = 1.5
+"""In-sample scoring also drives every model with the record's input stretched by this factor about its mid-range
+(:func:`_edge_starts_bounded`; 0 switches it off)."""
+
 
 def _edge_starts_bounded(terms, theta: np.ndarray, record: Record, start: int, x0: np.ndarray) -> bool:
-    """True when the free run on ``record`` stays in the band of its own output from both edge starts.
+    """True when the free run on ``record`` stays in the band of its own output from both edge starts and when
+    driven by the input stretched by :data:`INPUT_STRETCH`.
 
     A free run scored on the record the model was fitted to (records too short to hold data out) cannot show how
     the model behaves beyond the range it was fitted on, and that is where an unseen record takes it.  Measured on
     600 F-16 samples with the voltage input alone: the in-sample choice (21 terms, 72 % on its own record) had
     output lags with a root of modulus 2.6 held in by tanh[z(n-k)] terms within the range; beyond it the tanh
     terms saturate, and its free run on the validation record diverged at sample 22.  A model of a stable system
-    returns to its forced response from a start :data:`EDGE_OFFSET` ranges beyond the measured extremes.
+    returns to its forced response from a start :data:`EDGE_OFFSET` ranges beyond the measured extremes.  The wider
+    input tests what the output starts cannot: on the first 300 Cascaded Tanks samples with a degree-3 set the
+    choice without it followed its own record and gave −306 % on the validation record, whose pump voltage goes
+    1.2 V below the segment's; with it 75.8 %.  Factor 2 would also reject the true model of a polynomial
+    benchmark (``poly-b``, whose own free run diverges under an input twice as wide).
     """
-    if x0.size == 0:
-        return True
-    lo, hi = float(np.min(record.z)), float(np.max(record.z))
-    span = hi - lo
     band = free_run_band([record.z])
-    for level in (hi + EDGE_OFFSET * span, lo - EDGE_OFFSET * span):
+    if x0.size:
+        lo, hi = float(np.min(record.z)), float(np.max(record.z))
+        span = hi - lo
+        for level in (hi + EDGE_OFFSET * span, lo - EDGE_OFFSET * span):
+            with np.errstate(all="ignore"):
+                y = free_run_record(terms, theta, record, start, np.full(x0.shape, level))[start:]
+            if leaves_band(y, band) is not None:
+                return False
+    if INPUT_STRETCH:
+        centre = 0.5 * (np.min(record.u, axis=0) + np.max(record.u, axis=0))
+        wider = Record(centre + INPUT_STRETCH * (record.u - centre), record.z)
         with np.errstate(all="ignore"):
-            y = free_run_record(terms, theta, record, start, np.full(x0.shape, level))[start:]
+            y = free_run_record(terms, theta, wider, start, x0)[start:]
         if leaves_band(y, band) is not None:
             return False
     return True
@@ -376,6 +392,21 @@ def unstable_linear_recursion(design: Design, cols: Sequence[int], theta: np.nda
         if len(f) != 1 or not isinstance(f[0][0], Lagged) or f[0][1] != 1:
             return False
     return spectral_radius(design, np.asarray(cols, dtype=int), np.asarray(theta, dtype=float), "z") > 1.0
+
+
+def returns_from_edges(design: Design, cols: Sequence[int], theta: np.ndarray) -> bool:
+    """True when the model's free run on every record of ``design`` (initial state estimated) passes
+    :func:`_edge_starts_bounded`."""
+    terms = [design.terms[int(c)] for c in cols]
+    theta = np.asarray(theta, dtype=float)
+    for r in design.records:
+        try:
+            x0, _ = estimate_initial_state(terms, theta, r, design.max_lag)
+            if not _edge_starts_bounded(terms, theta, r, design.max_lag, x0):
+                return False
+        except (NarmaxError, FloatingPointError, OverflowError, np.linalg.LinAlgError):
+            return False
+    return True
 
 
 def has_input_term(design: Design, cols: Sequence[int]) -> bool:
