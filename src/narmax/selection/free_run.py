@@ -395,18 +395,12 @@ def unstable_linear_recursion(design: Design, cols: Sequence[int], theta: np.nda
 
 
 def returns_from_edges(design: Design, cols: Sequence[int], theta: np.ndarray) -> bool:
-    """True when the model's free run on every record of ``design`` (initial state estimated) passes
-    :func:`_edge_starts_bounded`."""
+    """True when the model's free run on the records of ``design`` stays bounded as an in-sample score requires:
+    from the estimated initial state, from the edge starts and with the wider input (:func:`_edge_starts_bounded`)."""
     terms = [design.terms[int(c)] for c in cols]
-    theta = np.asarray(theta, dtype=float)
-    for r in design.records:
-        try:
-            x0, _ = estimate_initial_state(terms, theta, r, design.max_lag)
-            if not _edge_starts_bounded(terms, theta, r, design.max_lag, x0):
-                return False
-        except (NarmaxError, FloatingPointError, OverflowError, np.linalg.LinAlgError):
-            return False
-    return True
+    band = free_run_band([r.z for r in design.records])
+    return _free_run_errors(terms, np.asarray(theta, dtype=float), design.records, design.max_lag, band,
+                            edge=True) is not None
 
 
 def has_input_term(design: Design, cols: Sequence[int]) -> bool:
